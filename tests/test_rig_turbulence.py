@@ -192,6 +192,23 @@ def test_field_does_not_depend_on_how_calls_are_batched():
     assert np.array_equal(np.array(r1), np.array(r2))
 
 
+def test_stream_buffers_reused_or_grown_give_the_same_field():
+    """Short pages make the stream compact its buffers in place many times (stepping one step at a time) or
+    grow them (all the steps read at once): the same bits either way, and a discarded sample stays refused."""
+    cfg, n, page = C1, 5000, 64
+    x = np.array([0.75 * D])
+    stepped = FrozenGustField(cfg, 3, D, x_origin_m=0.75 * D, x_min_m=0.0, x_max_m=0.381, page_samples=page)
+    seq = np.empty(n)
+    for k in range(n):
+        seq[k] = stepped.normalised("vertical", x)[0]
+        stepped.advance()
+    at_once = FrozenGustField(cfg, 3, D, x_origin_m=0.75 * D, x_min_m=0.0, x_max_m=0.381, page_samples=page)
+    block = at_once.probe(x).normalised_block("vertical", n)[:, 0]
+    assert np.array_equal(block, seq)
+    with pytest.raises(ValueError, match="already been discarded"):
+        stepped._streams["vertical"].window(n - 100, n)
+
+
 def test_bad_input():
     with pytest.raises(ValueError, match="seed"):
         FrozenGustField(TurbulenceConfig(), -1, D)

@@ -54,22 +54,30 @@ class GustStream:
         if m:
             zero_phase[-m:] = kernel[:m]
         self._kernel_hat = np.ascontiguousarray(np.fft.rfft(zero_phase, axis=0).real)  # (F, J, K), real
-        self._noise = np.empty((self._n_lines, 0))
+        # Noise and values live in preallocated buffers, appended in place page by page and compacted (the
+        # live columns moved to the front) only when full: a page costs its own samples, not a copy of the
+        # whole window. Column 0 of a buffer is field index ``*_start``; ``*_len`` columns are filled.
+        self._noise = np.empty((self._n_lines, 8 * self._page + 4 * self._m))
+        self._noise_len = 0
         self._noise_start = first_index - self._m
-        self._values = np.empty((self._n_lines, 0))
+        self._values = np.empty((self._n_lines, 8 * self._page))
+        self._values_len = 0
         self._start = first_index
+        self._keep_from = first_index  # the oldest field index still needed (see discard_before)
 
     @property
     def n_lines(self) -> int:
         return self._n_lines
 
     def _ensure(self, last_index: int) -> None:
-        while self._start + self._values.shape[1] <= last_index:
-            s0 = self._start + self._values.shape[1]
+        while self._start + self._values_len <= last_index:
+            s0 = self._start + self._values_len
             need_end = s0 + self._page + self._m
-            while self._noise_start + self._noise.shape[1] < need_end:
+            while self._noise_start + self._noise_len < need_end:
+                self._noise_room(self._page)
                 fresh = self._rng.standard_normal((self._n_lines, self._page))
-                self._noise = np.concatenate([self._noise, fresh], axis=1)
+                self._noise[:, self._noise_len : self._noise_len + self._page] = fresh
+                self._noise_len += self._page
             i0 = s0 - self._m - self._noise_start
             seg = self._noise[:, i0 : i0 + self._page + 2 * self._m]
             seg_hat = np.fft.rfft(seg, n=self._nfft, axis=1)  # (K, F)
@@ -83,27 +91,57 @@ class GustStream:
                 out_hat = (prod[:, :, 0] + 1j * prod[:, :, 1]).T
             full = np.fft.irfft(out_hat, n=self._nfft, axis=1)
             # zero-phase kernel: sample s0 + t is full[M + t] (seg[0] is noise index s0 - M); no wrap-around
-            new = full[:, self._m : self._m + self._page]
-            self._values = np.concatenate([self._values, new], axis=1)
+            self._values_room(self._page)
+            self._values[:, self._values_len : self._values_len + self._page] = full[:, self._m : self._m + self._page]
+            self._values_len += self._page
+
+    def _values_room(self, columns: int) -> None:
+        """Make room for ``columns`` more values: drop the discarded ones, else grow the buffer."""
+        if self._values_len + columns <= self._values.shape[1]:
+            return
+        drop = max(0, min(self._keep_from - self._start, self._values_len))
+        live = self._values_len - drop
+        if live + columns > self._values.shape[1]:
+            grown = np.empty((self._n_lines, 2 * (live + columns)))
+            grown[:, :live] = self._values[:, drop : self._values_len]
+            self._values = grown
+        elif drop:
+            self._values[:, :live] = self._values[:, drop : self._values_len].copy()
+        self._values_len = live
+        self._start += drop
+
+    def _noise_room(self, columns: int) -> None:
+        """Make room for ``columns`` more noise samples (those before the oldest kept value's are dropped)."""
+        if self._noise_len + columns <= self._noise.shape[1]:
+            return
+        drop = max(0, min(self._keep_from - self._m - self._noise_start, self._noise_len))
+        live = self._noise_len - drop
+        if live + columns > self._noise.shape[1]:
+            grown = np.empty((self._n_lines, 2 * (live + columns)))
+            grown[:, :live] = self._noise[:, drop : self._noise_len]
+            self._noise = grown
+        elif drop:
+            self._noise[:, :live] = self._noise[:, drop : self._noise_len].copy()
+        self._noise_len = live
+        self._noise_start += drop
 
     def window(self, lo: int, hi: int) -> tuple[NDArray[np.float64], int]:
-        """Values (n_lines, k) covering field indices lo..hi, and the field index of column 0."""
-        if lo < self._start:
+        """Values (n_lines, k) covering field indices lo..hi, and the field index of column 0.
+
+        The array is the stream's C-contiguous buffer (its columns past those filled are not values): read
+        it at once, flat with the row stride ``k``, and do not keep it across calls.
+        """
+        if lo < self._keep_from or lo < self._start:
             raise ValueError(
-                f"turbulence: field sample {lo} has already been discarded (oldest kept: {self._start}); "
+                f"turbulence: field sample {lo} has already been discarded (oldest kept: {self._keep_from}); "
                 "a point lies downstream of x_max_m"
             )
         self._ensure(hi)
         return self._values, self._start
 
     def discard_before(self, index: int) -> None:
-        drop = index - self._start
-        if drop > 4 * self._page:
-            self._values = self._values[:, drop:].copy()  # kept C-contiguous: the field's probes read it flat
-            self._start = index
-            noise_keep = index - self._m - self._noise_start
-            self._noise = self._noise[:, noise_keep:]
-            self._noise_start += noise_keep
+        """Field indices below ``index`` will not be asked for again (their storage is reused)."""
+        self._keep_from = max(self._keep_from, int(index))
 
 
 @functools.lru_cache(maxsize=16)
