@@ -21,6 +21,7 @@ import dataclasses
 
 import numpy as np
 
+from tunnel_sim.aeroelastic.wash_kernel import wash_rows
 from tunnel_sim.aeroelastic.marching import MarchResult, MarchState, march
 from tunnel_sim.aeroelastic.system import AeroelasticModel, AeroelasticSystem
 from tunnel_sim.arrays import Array
@@ -115,14 +116,15 @@ class AeroelasticStepper:
         u = system.speed_mps
         if gust_w_mps is None and gust_u_mps is None:
             return np.full((1, n_points), -float(alpha0_rad))
-        w = np.full((n_steps, n_points), -float(alpha0_rad))
-        if gust_u_mps is not None:
-            gu = np.asarray(gust_u_mps, dtype=float)
-            gu = gu.reshape(n_steps, -1)
-            w = w * (1.0 + 2.0 * gu / u)
-        if gust_w_mps is not None:
-            gw = np.asarray(gust_w_mps, dtype=float).reshape(n_steps, -1)
-            w = w - gw / u
+        absent = np.empty((n_steps, 0))
+        gw = absent if gust_w_mps is None else np.asarray(gust_w_mps, dtype=float).reshape(n_steps, -1)
+        gu = absent if gust_u_mps is None else np.asarray(gust_u_mps, dtype=float).reshape(n_steps, -1)
+        for name, g in (("gust_w_mps", gw), ("gust_u_mps", gu)):
+            if g.shape[1] not in (0, 1, n_points):
+                raise ValueError(f"{name} has {g.shape[1]} columns per step; expected 1 or {n_points}")
+        w = np.empty((n_steps, n_points))
+        # one compiled pass, the same arithmetic as -alpha0 * (1 + 2 gu / U) - gw / U element by element
+        wash_rows(float(alpha0_rad), float(u), gw, gu, w)
         return w
 
     def advance(
