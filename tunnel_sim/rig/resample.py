@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -159,7 +160,9 @@ class DaqResampler:
         first = self._next_index
         if k == 0:
             return ResampledBlock(first, np.empty(0), np.empty((0, n)), np.empty((0, n)))
-        if not (np.isfinite(t).all() and np.isfinite(q).all() and np.isfinite(qd).all()):
+        # a sum of finite values is finite unless it overflows (then the element-wise check decides)
+        if not math.isfinite(float(t.sum()) + float(q.sum()) + float(qd.sum())) and not (
+                np.isfinite(t).all() and np.isfinite(q).all() and np.isfinite(qd).all()):
             raise ValueError("resample: times, q and qdot must be finite")
         last = self._last
         if last is None:
@@ -182,54 +185,68 @@ class DaqResampler:
         if last is None:
             if k == 1:  # the DAQ start coincides with the single first state
                 return ResampledBlock(first, tj, np.repeat(q, tj.size, axis=0), np.repeat(qd, tj.size, axis=0))
-            t_all, q_all, qd_all = t, q, qd
-        elif k == 1:
-            # The node's pattern (one state per aero step, 0-5 DAQ samples): scalar weights, few array ops.
-            return self._one_interval(first, tj, last, t_end, q[0], qd[0])
+            t_all, q_all, qd_all = t, np.ascontiguousarray(q), np.ascontiguousarray(qd)
         else:
-            t_all = np.concatenate([[last[0]], t])
-            q_all = np.concatenate([last[1][None, :], q])
-            qd_all = np.concatenate([last[2][None, :], qd])
+            t_all = np.empty(k + 1)
+            t_all[0] = last[0]
+            t_all[1:] = t
+            q_all = np.empty((k + 1, n))
+            q_all[0] = last[1]
+            q_all[1:] = q
+            qd_all = np.empty((k + 1, n))
+            qd_all[0] = last[2]
+            qd_all[1:] = qd
         # Interval i: t_all[i] < t_j <= t_all[i+1] (the very first sample may sit on t_all[0]). Each
-        # sample is evaluated with the same scalar-weight arithmetic as the one-state path, so the output
-        # is bitwise independent of how the states are batched.
-        i = np.searchsorted(t_all, tj, side="left") - 1
-        np.clip(i, 0, t_all.size - 2, out=i)
-        qj, qdj = _hermite_rows(tj, t_all[i], q_all[i], qd_all[i], t_all[i + 1], q_all[i + 1], qd_all[i + 1])
-        return ResampledBlock(first, tj, qj, qdj)
-
-    @staticmethod
-    def _one_interval(first: int, tj: NDArray[np.float64], last: tuple[float, NDArray[np.float64], NDArray[np.float64]],
-                      t_b: float, q_b: NDArray[np.float64], qd_b: NDArray[np.float64]) -> ResampledBlock:
-        t_a, q_a, qd_a = last
-        qj, qdj = _hermite_rows(tj, np.float64(t_a), q_a, qd_a, np.float64(t_b), q_b, qd_b)
+        # sample is evaluated with the same scalar-weight arithmetic whatever the batch, so the output is
+        # bitwise independent of how the states are pushed.
+        qj = np.empty((tj.size, n))
+        qdj = np.empty((tj.size, n))
+        _hermite_into(tj, t_all, q_all, qd_all, qj, qdj)
         return ResampledBlock(first, tj, qj, qdj)
 
 
-def _hermite_rows(t: NDArray[np.float64], t_a: NDArray[np.float64] | np.float64, q_a: NDArray[np.float64],
-                  qd_a: NDArray[np.float64], t_b: NDArray[np.float64] | np.float64, q_b: NDArray[np.float64],
-                  qd_b: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Cubic Hermite value and slope at the times ``t`` (m,), each in its interval ``[t_a, t_b]``.
+@numba.njit(cache=True)
+def _hermite_into(t: NDArray[np.float64], t_knots: NDArray[np.float64], q_knots: NDArray[np.float64],
+                  qd_knots: NDArray[np.float64], q_out: NDArray[np.float64], qd_out: NDArray[np.float64]) -> None:
+    """Cubic Hermite value and slope at the increasing times ``t`` (m,) from the knots (K,), (K, n), in place.
 
-    ``t_a, t_b`` are (m,) or scalars, ``q_a, qd_a, q_b, qd_b`` (m, n) or (n,) (one interval for all rows).
-    The weights are computed per row with the same operations, in the same order, as a scalar evaluation
-    would use (IEEE arithmetic element by element), so a row does not depend on how the rows are batched;
-    a time on an interval end returns the end's values exactly. Returns q and qdot, each (m, n).
+    Sample r lies in the interval ``i`` with ``t_knots[i] < t[r] <= t_knots[i + 1]`` (clipped to the first
+    and last interval). The weights are computed per sample in IEEE arithmetic element by element (compiled
+    without fast-math); a time on an interval end returns the end's values exactly (the later end wins).
     """
-    t_a = np.asarray(t_a, dtype=float)
-    t_b = np.asarray(t_b, dtype=float)
-    h = (t_b - t_a)[..., None] if t_a.ndim else t_b - t_a
-    u = ((t - t_a) / (t_b - t_a))[:, None]
-    u2 = u * u
-    u3 = u2 * u
-    qj = ((2.0 * u3 - 3.0 * u2 + 1.0) * q_a + ((u3 - 2.0 * u2 + u) * h) * qd_a
-          + (-2.0 * u3 + 3.0 * u2) * q_b + ((u3 - u2) * h) * qd_b)
-    d0 = (6.0 * u2 - 6.0 * u) / h
-    qdj = d0 * (q_a - q_b) + (3.0 * u2 - 4.0 * u + 1.0) * qd_a + (3.0 * u2 - 2.0 * u) * qd_b
-    at_a = t == t_a
-    at_b = t == t_b
-    for mask, q_end, qd_end in ((at_a, q_a, qd_a), (at_b, q_b, qd_b)):  # t_b last: it wins where both hold
-        if mask.any():
-            qj[mask] = q_end[mask] if q_end.ndim == 2 else q_end
-            qdj[mask] = qd_end[mask] if qd_end.ndim == 2 else qd_end
-    return qj, qdj
+    n_knots = t_knots.shape[0]
+    n = q_out.shape[1]
+    i = 0
+    for r in range(t.shape[0]):
+        tr = t[r]
+        while i < n_knots - 2 and t_knots[i + 1] < tr:
+            i += 1
+        t_a = t_knots[i]
+        t_b = t_knots[i + 1]
+        h = t_b - t_a
+        u = (tr - t_a) / (t_b - t_a)
+        u2 = u * u
+        u3 = u2 * u
+        w_qa = 2.0 * u3 - 3.0 * u2 + 1.0
+        w_qda = (u3 - 2.0 * u2 + u) * h
+        w_qb = -2.0 * u3 + 3.0 * u2
+        w_qdb = (u3 - u2) * h
+        d0 = (6.0 * u2 - 6.0 * u) / h
+        d_qda = 3.0 * u2 - 4.0 * u + 1.0
+        d_qdb = 3.0 * u2 - 2.0 * u
+        if tr == t_b:
+            for c in range(n):
+                q_out[r, c] = q_knots[i + 1, c]
+                qd_out[r, c] = qd_knots[i + 1, c]
+        elif tr == t_a:
+            for c in range(n):
+                q_out[r, c] = q_knots[i, c]
+                qd_out[r, c] = qd_knots[i, c]
+        else:
+            for c in range(n):
+                qa = q_knots[i, c]
+                qda = qd_knots[i, c]
+                qb = q_knots[i + 1, c]
+                qdb = qd_knots[i + 1, c]
+                q_out[r, c] = w_qa * qa + w_qda * qda + w_qb * qb + w_qdb * qdb
+                qd_out[r, c] = d0 * (qa - qb) + d_qda * qda + d_qdb * qdb
