@@ -270,8 +270,13 @@ class RigSimulation(RigControl):
         scratch.advance(max(self.stepper.min_speed_mps, 10.0), 0.0, 2)
 
     def _protection(self, q_hist: Array, v_hist: Array, t_hist: Array) -> str | None:
-        finite = np.isfinite(q_hist).all(axis=1) & np.isfinite(v_hist).all(axis=1)
         tip = q_hist @ self.tip_mode_values
+        # The usual chunk: every value finite (a sum of finite values is finite or overflows, never NaN, and
+        # an overflow takes the full check) and the tip inside the limit. Anything else takes the full check.
+        limit_m = self.cfg.protection.max_tip_deflection_over_h * self.thickness_m
+        if math.isfinite(float(q_hist.sum()) + float(v_hist.sum())) and float(np.abs(tip).max(initial=0.0)) <= limit_m:
+            return None
+        finite = np.isfinite(q_hist).all(axis=1) & np.isfinite(v_hist).all(axis=1)
         if not finite.all():
             i = int(np.flatnonzero(~finite)[0])
         else:
