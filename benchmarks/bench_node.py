@@ -7,6 +7,11 @@ just before the node), the p99 compute per block as a fraction of the block in t
 lateness distribution; the subscriber checks that every sequence number arrived (the node publishes with DROP
 over a 1 MB queue per link: a missing sequence means this subscriber fell that far behind). Targets (issue 15): node/core >= 0.8 (full lattice), node ROM >= 150x, p99 compute < 25 %.
 
+The fast runs also print the core fed the node's own gust wash and the rig simulation alone (no Zenoh), and
+split the node's time per block into the still-air march, the gust's wash inside the march, the rig around
+the march and Zenoh with the node's loop. This machine's speed drifts by tens of per cent over seconds: run
+it a few times and quote medians.
+
     python -m benchmarks.bench_node                 # 30 s real time (full) + 40 s fast, full and ROM
     python -m benchmarks.bench_node --duration 0 --models rom
 """
@@ -115,21 +120,53 @@ def describe(name: str, s: dict, settle_s: float) -> None:
     print(f"  |tip| max over the last second: {tip[-10:].max():.2f} h")
 
 
-def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float) -> tuple[float, float]:
-    """Real-time factors (wall, thread CPU) of the aeroelastic core alone: nonlinear march at one speed, no gust."""
+def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float, gust: bool = False) -> tuple[float, float]:
+    """Real-time factors (wall, thread CPU) of the aeroelastic core alone: nonlinear march at one speed.
+
+    ``gust=False``: still air, the issue's yardstick (``tunnel-sim lco``). ``gust=True``: the same march fed
+    the wash rows the node flies (the rig's own turbulence at that speed, generated before the clock
+    starts), so the ratio to it charges the rig only for what is not the aeroelastic march.
+    """
     from tunnel_sim.aeroelastic import MarchState, march
+    from tunnel_sim.aeroelastic.stepper import AeroelasticStepper
+    from tunnel_sim.rig.simulation import RigSimulation
 
     m = setup.model(model)
     system = m.at_speed(speed_mps)
     alpha = np.radians(alpha_deg)
     x0 = MarchState.at_rest(m.aero.n_states, m.n_modes)  # from rest, the transient included (as bench_aeroelastic)
-    w = system.w_ext(alpha)
-    march(system, x0, 10, w)  # compile / warm up
     n = int(sim_s / system.dt_s)
+    w = np.atleast_2d(system.w_ext(alpha))
+    if gust:
+        rig = RigSimulation(setup, seed=1, aero_model=model)
+        turb = setup.cfg.tunnel.turbulence
+        scale = turb.intensity * speed_mps
+        gw = scale * rig.gust_probe.normalised_block("vertical", n) if turb.vertical else None
+        gu = scale * rig.gust_probe.normalised_block("streamwise", n) if turb.streamwise else None
+        w = AeroelasticStepper(m, setup.cfg.tunnel.speed_min_running_mps, 0.02).external_input(system, alpha, n, gw, gu)
+    march(system, x0, 10, w[:10] if w.shape[0] > 1 else w)  # compile / warm up
     t0, c0 = time.perf_counter(), time.thread_time()
     march(system, x0, n, w)
     sim = n * system.dt_s
     return sim / (time.perf_counter() - t0), sim / (time.thread_time() - c0)
+
+
+def rig_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float, settle_s: float) -> tuple[float, float]:
+    """Real-time factors (wall, thread CPU) of the rig simulation alone (no Zenoh), over the dwell."""
+    from tunnel_sim.rig.simulation import RigSimulation
+
+    sim = RigSimulation(setup, seed=1, aero_model=model)
+    sim.warm_up()
+    sim.set_alpha(alpha_deg)
+    sim.set_speed(speed_mps)
+    sim.start()
+    while sim.time_s < settle_s:
+        sim.step_block()
+    t_sim0, t0, c0 = sim.time_s, time.perf_counter(), time.thread_time()
+    while sim.time_s < sim_s:
+        sim.step_block()
+    dt_sim = sim.time_s - t_sim0
+    return dt_sim / (time.perf_counter() - t0), dt_sim / (time.thread_time() - c0)
 
 
 def dwell_rtf(s: dict, settle_s: float) -> tuple[float, float]:
@@ -172,21 +209,34 @@ def main() -> int:
               f"per block (step + publish): p99 {np.percentile(cpu, 99) / block_s:.3f}, max {cpu.max() / block_s:.3f}")
     rows = []
     for model in [m.strip() for m in a.models.split(",") if m.strip()]:
-        core = core_rtf(setup, model, a.speed, a.alpha, min(a.fast_duration, 20.0))
+        core_s = min(a.fast_duration, 20.0)
+        core = core_rtf(setup, model, a.speed, a.alpha, core_s)
+        core_gust = core_rtf(setup, model, a.speed, a.alpha, core_s, gust=True)
         s = run_once(setup, True, a.fast_duration, a.speed, a.alpha, model)
         describe(f"fast ({model})", s, settle)
         node = dwell_rtf(s, settle)
-        core_after = core_rtf(setup, model, a.speed, a.alpha, min(a.fast_duration, 20.0))
-        rows.append((model, node, tuple(0.5 * (x + y) for x, y in zip(core, core_after)), s["real_time_factor"]))
+        rig = rig_rtf(setup, model, a.speed, a.alpha, a.fast_duration, settle)
+        core_after = core_rtf(setup, model, a.speed, a.alpha, core_s)
+        core_gust_after = core_rtf(setup, model, a.speed, a.alpha, core_s, gust=True)
+        mean = lambda x, y: tuple(0.5 * (u + v) for u, v in zip(x, y))  # noqa: E731
+        rows.append((model, node, mean(core, core_after), mean(core_gust, core_gust_after), rig, s["real_time_factor"]))
     if rows:
-        print(f"{'model':>6} {'node RTF':>9} {'core RTF':>9} {'node/core':>10} | {'node CPU-RTF':>12} "
-              f"{'core CPU-RTF':>12} {'node/core':>10} | {'node RTF whole run':>18}")
-        for model, (node_w, node_c), (core_w, core_c), whole in rows:
-            print(f"{model:>6} {node_w:9.1f} {core_w:9.1f} {node_w / core_w:10.2f} | {node_c:12.1f} {core_c:12.1f} "
-                  f"{node_c / core_c:10.2f} | {whole:18.1f}")
-        print("node: the dwell (fan settled), gust on; core: the same model marched alone (no gust), mean of a run "
-              "before and after the node's. CPU-RTF: simulated s per CPU s of the stepping thread (not disturbed "
-              "by other load). Targets: node/core >= 0.8 (full); node RTF >= 150 (rom)")
+        print(f"{'model':>6} {'node RTF':>9} {'core RTF':>9} {'node/core':>10} | {'core+gust':>9} {'node/core+gust':>14} "
+              f"| {'rig alone':>9} {'node/rig':>9} | {'node CPU/core CPU':>17} | {'node RTF whole run':>18}")
+        for model, (node_w, node_c), (core_w, core_c), (cg_w, _cg_c), (rig_w, _rig_c), whole in rows:
+            print(f"{model:>6} {node_w:9.1f} {core_w:9.1f} {node_w / core_w:10.2f} | {cg_w:9.1f} {node_w / cg_w:14.2f} "
+                  f"| {rig_w:9.1f} {node_w / rig_w:9.2f} | {node_c / core_c:17.2f} | {whole:18.1f}")
+        print("node: the dwell (fan settled), gust on, through Zenoh to a subscriber in another process; core: the same "
+              "model marched alone in still air (the issue's yardstick); core+gust: that march fed the node's own gust "
+              "wash (the aerodynamic cost of the turbulence, not the rig's); rig alone: RigSimulation.step_block "
+              "without Zenoh over the same dwell. Cores: mean of a run before and after the node's. CPU: simulated "
+              "s per CPU s of the stepping thread. Targets: node/core >= 0.8 (full); node RTF >= 150 (rom)")
+        for model, (node_w, _), (core_w, _), (cg_w, _), (rig_w, _), _ in rows:
+            block = 1e3 * block_s
+            print(f"  {model}: per {block:g} ms block: march in still air {block / core_w:.2f} ms, + the gust's wash in "
+                  f"the march {block / cg_w - block / core_w:.2f}, + the rig around it (turbulence generation, resampling, "
+                  f"instruments, protection) {block / rig_w - block / cg_w:.2f}, + Zenoh and the node "
+                  f"{block / node_w - block / rig_w:.2f} = {block / node_w:.2f} ms")
     return 0
 
 
