@@ -46,6 +46,46 @@ def _matvec(a: Array, x: Array, out: Array) -> None:
 
 
 @numba.njit(cache=True, fastmath=True)
+def _dense_rows_times(rows: NDArray[np.int64], dense: Array, x: Array, out: Array) -> None:
+    """``out[rows[k]] = dense[k] @ x`` for every k, four rows at a time.
+
+    The four rows share one pass over ``x``; each row's sum is accumulated in the same order as a single
+    row's (the same bits, measured), but the 120 x 645 bound rows of the lattice stream from the cache
+    once per four rows' worth of ``x`` loads: 11 -> 9.6 us a step.
+    """
+    nd = rows.shape[0]
+    nx = x.shape[0]
+    k = 0
+    while k + 4 <= nd:
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        r0 = dense[k]
+        r1 = dense[k + 1]
+        r2 = dense[k + 2]
+        r3 = dense[k + 3]
+        for j in range(nx):
+            xj = x[j]
+            a0 += r0[j] * xj
+            a1 += r1[j] * xj
+            a2 += r2[j] * xj
+            a3 += r3[j] * xj
+        out[rows[k]] = a0
+        out[rows[k + 1]] = a1
+        out[rows[k + 2]] = a2
+        out[rows[k + 3]] = a3
+        k += 4
+    while k < nd:
+        acc = 0.0
+        row = dense[k]
+        for j in range(nx):
+            acc += row[j] * x[j]
+        out[rows[k]] = acc
+        k += 1
+
+
+@numba.njit(cache=True, fastmath=True)
 def _propagate(
     dense_rows: NDArray[np.int64],
     dense: Array,
@@ -61,14 +101,17 @@ def _propagate(
     The vortex propagator has 120 dense rows (the bound circulation) and 525 rows of the wake shift
     with one or two entries each; a ROM's propagator is all dense.
     """
-    for k in range(dense_rows.shape[0]):
-        # an explicit loop, not a BLAS call: for these sizes the loop is as fast and a threaded BLAS
-        # would spin a second core for nothing
-        acc = 0.0
-        row = dense[k]
-        for j in range(x.shape[0]):
-            acc += row[j] * x[j]
-        out[dense_rows[k]] = acc
+    # explicit loops, not a BLAS call: for these sizes they are as fast and a threaded BLAS would spin a
+    # second core for nothing
+    if x.shape[0] >= 64:
+        _dense_rows_times(dense_rows, dense, x, out)
+    else:  # a ROM's few short rows: the plain loop (a shared pass gains nothing there)
+        for k in range(dense_rows.shape[0]):
+            acc = 0.0
+            row = dense[k]
+            for j in range(x.shape[0]):
+                acc += row[j] * x[j]
+            out[dense_rows[k]] = acc
     for r in range(sparse_rows.shape[0]):
         acc = 0.0
         for k in range(indptr[r], indptr[r + 1]):
@@ -83,7 +126,9 @@ def _input(b_rows: NDArray[np.int64], b1: Array, b0: Array, dq1: Array, dq0: Arr
 
     Only the driven rows of the aerodynamic state are computed (the others stay zero), without temporaries.
     """
-    for r in range(b_rows.shape[0]):
+    if not has_prev:  # the lattice: its 120 x 120 rows four at a time (the same sums, fewer passes)
+        _dense_rows_times(b_rows, b1, w1, bw)
+    for r in range(b_rows.shape[0] if has_prev else 0):
         acc = 0.0
         for j in range(w1.shape[0]):
             acc += b1[r, j] * w1[j]
@@ -224,18 +269,39 @@ def _close_step(c2: float, q1: Array, q: Array, v: Array, v_prev: Array, qv1: Ar
 
 
 @numba.njit(cache=True)
-def _add_aero_inputs(b_qv: Array, b0_qv: Array, has_prev: bool, qv0: Array, qv1: Array, bw: Array, tmp_s: Array,
-                     s_new: Array) -> None:
+def _add_aero_inputs(qv_rows: NDArray[np.int64], b_qv: Array, b0_qv: Array, has_prev: bool, qv0: Array, qv1: Array,
+                     bw: Array, tmp_s: Array, s_new: Array) -> None:
     """The structure's and the input's terms of the aerodynamic update, in place:
-    ``s_new += b_qv qv1 + bw (+ b0_qv qv0)``."""
+    ``s_new += b_qv qv1 + bw (+ b0_qv qv0)``.
+
+    ``b_qv``, ``b0_qv`` hold only the rows ``qv_rows`` the structure drives (the lattice's 120 bound rows of
+    645); ``tmp_s`` is zero on the other rows (the caller zeroes it once), so they add ``0 + bw`` as before.
+    """
     ns = s_new.shape[0]
-    _matvec(b_qv, qv1, tmp_s)
+    every_row = qv_rows.shape[0] == ns  # a ROM: the plain product
+    if every_row:
+        _matvec(b_qv, qv1, tmp_s)
+    else:
+        _rows_matvec(qv_rows, b_qv, qv1, tmp_s)
     for i in range(ns):
         s_new[i] += tmp_s[i] + bw[i]
     if has_prev:
-        _matvec(b0_qv, qv0, tmp_s)
+        if every_row:
+            _matvec(b0_qv, qv0, tmp_s)
+        else:
+            _rows_matvec(qv_rows, b0_qv, qv0, tmp_s)
         for i in range(ns):
             s_new[i] += tmp_s[i]
+
+
+@numba.njit(cache=True, fastmath=True)
+def _rows_matvec(rows: NDArray[np.int64], a: Array, x: Array, out: Array) -> None:
+    """``out[rows[k]] = a[k] @ x`` (the other entries of ``out`` untouched)."""
+    for k in range(rows.shape[0]):
+        acc = 0.0
+        for j in range(a.shape[1]):
+            acc += a[k, j] * x[j]
+        out[rows[k]] = acc
 
 
 @numba.njit(cache=True)
@@ -269,7 +335,7 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
     Returns the number of steps done (< n_steps if Newton failed or the state went non-finite); ``out.s``
     is the aerodynamic state after them.
     """
-    prop, cq, dq1, dq0, b_rows, b1, b0, b_qv, b0_qv, has_prev, jac_lin, mqv, cubic, dt = mats
+    prop, cq, dq1, dq0, b_rows, b1, b0, qv_rows, b_qv, b0_qv, has_prev, jac_lin, mqv, cubic, dt = mats
     a_dense_rows, a_dense, a_sparse_rows, a_data, a_indices, a_indptr = prop
     gp, pair_i, pair_j = cubic
     nonlinear, tol, max_iter = newton
@@ -291,8 +357,10 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
     qv0 = np.empty(2 * n)
     qv1 = np.empty(2 * n)
     s_new = np.empty(ns)
-    tmp_s = np.empty(ns)
+    tmp_s = np.zeros(ns)  # the rows the structure does not drive stay zero (_add_aero_inputs)
     q1 = np.empty(n)
+    mode_rows = np.arange(n)
+    wide_cq = ns >= 64
     lev_on = lev[0].shape[0] > 0
     fv0 = np.zeros(n)
     fv1 = np.zeros(n)
@@ -318,7 +386,10 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
         # the structure's equation: J q1 + f(q1)/2 = [mq, mv] [q, v] + cq s + dw - f(q)/2
         _join(q, v, qv0)
         _matvec(mqv, qv0, rhs)
-        _matvec(cq, s, tmp_n)
+        if wide_cq:
+            _dense_rows_times(mode_rows, cq, s, tmp_n)  # cq s, four modes at a time
+        else:
+            _matvec(cq, s, tmp_n)
         _add_load(rhs, tmp_n, dw, f0)
         if lev_on:
             for i in range(n):
@@ -354,7 +425,7 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
         finite = _close_step(c2, q1, q, v, v_prev, qv1)
         # the aerodynamic update: s = A_d s + [b_eq, b_ev] qv1 + bw (+ [b0_eq, b0_ev] qv0)
         _propagate(a_dense_rows, a_dense, a_sparse_rows, a_data, a_indices, a_indptr, s, s_new)
-        _add_aero_inputs(b_qv, b0_qv, has_prev, qv0, qv1, bw, tmp_s, s_new)
+        _add_aero_inputs(qv_rows, b_qv, b0_qv, has_prev, qv0, qv1, bw, tmp_s, s_new)
         _copy(s_new, s)
         if not finite:
             done = k

@@ -124,8 +124,11 @@ class MarchMatrices(NamedTuple):
         The aerodynamic states the input drives (rows of B1, B0 with a non-zero entry).
     b1, b0 : ndarray, shape (r, np)
         Those rows of the aerodynamic input matrices.
-    b_qv, b0_qv : ndarray, shape (ns, 2n)
-        ``[b_eq, b_ev]`` and ``[b0_eq, b0_ev]``, acting on ``[q, v]``.
+    qv_rows : ndarray of int, shape (r2,)
+        The aerodynamic states the structure's motion drives (rows of ``[b_eq, b_ev]`` or
+        ``[b0_eq, b0_ev]`` with a non-zero entry: the lattice's bound circulation, 120 of 645).
+    b_qv, b0_qv : ndarray, shape (r2, 2n)
+        Those rows of ``[b_eq, b_ev]`` and ``[b0_eq, b0_ev]``, acting on ``[q, v]``.
     has_prev : bool
         The aerodynamics depends on ``w^t`` too (the ``b0``, ``dq0`` and ``b0_qv`` terms are used).
     jac_lin : ndarray, shape (n, n)
@@ -145,6 +148,7 @@ class MarchMatrices(NamedTuple):
     b_rows: NDArray[np.int64]
     b1: Array
     b0: Array
+    qv_rows: NDArray[np.int64]
     b_qv: Array
     b0_qv: Array
     has_prev: bool

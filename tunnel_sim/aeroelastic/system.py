@@ -269,6 +269,9 @@ class AeroelasticSystem:
         model = self.model
         rows, b1, b0 = model.aero_input_rows
         c = np.ascontiguousarray
+        b_qv = np.hstack([self.b_eq, self.b_ev])
+        b0_qv = np.hstack([self.b0_eq, self.b0_ev])
+        qv_rows = np.flatnonzero((b_qv != 0.0).any(axis=1) | (b0_qv != 0.0).any(axis=1)).astype(np.int64)
         return MarchMatrices(
             propagator=model.aero_propagator,
             cq=c(self.cq),
@@ -277,8 +280,9 @@ class AeroelasticSystem:
             b_rows=rows,
             b1=b1,
             b0=b0,
-            b_qv=c(np.hstack([self.b_eq, self.b_ev])),
-            b0_qv=c(np.hstack([self.b0_eq, self.b0_ev])),
+            qv_rows=qv_rows,
+            b_qv=c(b_qv[qv_rows]),
+            b0_qv=c(b0_qv[qv_rows]),
             has_prev=model.has_previous_input,
             jac_lin=c(self.jacobian_linear),
             mqv=c(np.hstack([self.mq, self.mv])),
