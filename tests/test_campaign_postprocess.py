@@ -21,8 +21,9 @@ FAKE_ANALYSIS = r'''
 import atexit, json, os, sys, time
 from pathlib import Path
 step, args = sys.argv[1], sys.argv[2:]
-rig = args[args.index("--rig") + 1]
+rig = args[args.index("--rig") + 1] if "--rig" in args else args[args.index("--run") + 1].split("-")[1]
 marks = Path(os.environ["FAKE_MARKS"])
+(marks / f"args-{step}-{rig}").write_text(json.dumps(args))
 t_start = time.time()  # before the mark: whoever sees the mark sees a step that had started by then
 (marks / f"start-{step}-{rig}").touch()
 
@@ -48,6 +49,8 @@ if step == "calibrate":
     Path(args[args.index("--out") + 1]).write_text("{}")
 elif step == "flutter":
     print(json.dumps({"angles": [{"alpha_deg": 0.0, "onset_speed_mps": 44.0, "onset_speed_uncertainty_mps": 1.0}]}))
+elif step == "replay":
+    Path(args[args.index("--save") + 1]).write_bytes(b"rrd")
 elif step == "report":
     out = Path(args[args.index("--out") + 1])
     out.mkdir(parents=True, exist_ok=True)
@@ -65,19 +68,19 @@ def fake_analysis(tmp_path, monkeypatch):
     real = postprocess.python_module_command
 
     def command(module: str) -> list[str]:
-        return [sys.executable, str(script)] if module == "analysis.cli" else real(module)
+        return [sys.executable, str(script)] if module in ("analysis.cli", "daq.cli") else real(module)
 
     monkeypatch.setattr(postprocess, "python_module_command", command)
     return marks
 
 
-def _post_process(tmp_path: Path, rigs: tuple[str, ...]) -> tuple[CampaignResult, dict]:
+def _post_process(tmp_path: Path, rigs: tuple[str, ...], replay: bool = False) -> tuple[CampaignResult, dict]:
     out = tmp_path / "out"
     out.mkdir()
     recording = out / "recording.mcap"
     recording.write_bytes(b"")  # the fake analysis does not read it
     opts = CampaignOptions(plan=CampaignPlan(alphas_deg=(0.0,), speeds_mps=(44.0,), dwell_s=10.0), out_dir=out,
-                           rigs=rigs, theory=False, replay=False)
+                           rigs=rigs, theory=False, replay=replay)
     result = CampaignResult(out_dir=out, recording=recording, completed=True)
     postprocess._post_process(opts, result, recording, log=lambda message: None)
     return result, json.loads((out / "summary.json").read_text())
@@ -130,3 +133,27 @@ def test_failures_stay_isolated_and_steps_keep_the_sequential_order(tmp_path, fa
     intervals = [(t0, t1) for _, _, t0, t1 in _timeline(fake_analysis)]
     most = max(sum(1 for a0, a1 in intervals if a0 <= t < a1) for t, _ in intervals)
     assert 2 <= most <= postprocess.ANALYSIS_JOBS
+
+
+def test_the_replay_runs_beside_the_analysis_once_its_rig_is_calibrated(tmp_path, fake_analysis, monkeypatch):
+    # rigA's replay and report each exit with an error unless the other starts while it runs; rigB's
+    # calibration fails, so its replay runs without a calibration (its flutter and report are skipped)
+    monkeypatch.setenv("FAKE_WAIT_replay_rigA", "report-rigA")
+    monkeypatch.setenv("FAKE_WAIT_report_rigA", "replay-rigA")
+    monkeypatch.setenv("FAKE_FAIL_calibrate", "rigB")
+    result, summary = _post_process(tmp_path, ("rigA", "rigB"), replay=True)
+    out = tmp_path / "out"
+    assert [(s["name"], s["status"]) for s in summary["steps"]] == [
+        ("calibrate:rigA", "ok"), ("flutter:rigA", "ok"), ("report:rigA", "ok"),
+        ("calibrate:rigB", "failed"), ("flutter:rigB", "skipped"), ("report:rigB", "skipped"),
+        ("replay:rigA", "ok"), ("replay:rigB", "ok")]
+    assert summary["failed_steps"] == ["calibrate:rigB", "flutter:rigB", "report:rigB"]
+    assert result.rrd == out / "rigA" / "campaign.rrd" and result.rrd.read_bytes() == b"rrd"
+    times = {(step, rig): (t0, t1) for step, rig, t0, t1 in _timeline(fake_analysis)}
+    assert times[("calibrate", "rigA")][1] <= times[("replay", "rigA")][0], "the replay waits for its calibration"
+    assert times[("replay", "rigA")][0] < times[("report", "rigA")][1], "and runs beside the report"
+    args_a = json.loads((fake_analysis / "args-replay-rigA").read_text())
+    args_b = json.loads((fake_analysis / "args-replay-rigB").read_text())
+    assert args_a[args_a.index("--calibration") + 1] == str(out / "rigA" / "calibration.json")
+    assert "--calibration" not in args_b
+    assert "replay" in summary["timings_s"] and summary["timings_s"]["replay"] >= 0.0

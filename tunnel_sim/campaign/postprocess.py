@@ -6,6 +6,11 @@ The analysis steps are separate processes, run :data:`ANALYSIS_JOBS` at a time: 
 starts at once, and a rig's flutter onset and report (which need only its calibration) run side by side. Their
 outcomes are recorded in the sequential order whatever order they finish in (per rig calibrate, flutter,
 report), so summary.json reads the same as when they ran one after another.
+
+The optional Rerun file of a rig needs only its calibration: it starts as soon as that is done, one replay
+at a time, beside the flutter onset and the report (outside the analysis slots: the conversion mostly waits
+on the file and Rerun's encoder). summary.json is written when the science steps are done, whatever the
+replay is doing, and written again with the replays' outcomes once they have finished.
 """
 
 from __future__ import annotations
@@ -113,9 +118,10 @@ class _RigAnalysis:
 
 
 def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None, log: Callable[[str], None],
-                 slots: threading.Semaphore) -> _RigAnalysis:
+                 slots: threading.Semaphore,
+                 on_calibrated: Callable[[str, Path | None], None] | None = None) -> _RigAnalysis:
     """calibrate, then flutter and report side by side (each needs only the calibration); each process holds
-    one of ``slots`` while it runs."""
+    one of ``slots`` while it runs. ``on_calibrated(rig, calibration or None)`` is called between the two."""
     sel = ["--rig", rig]
     cal = where / "calibration.json"
     analysis = python_module_command("analysis.cli")
@@ -130,6 +136,8 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
                                                                       cal_log, f"analysis calibrate ({rig})"),
                                log, log_path=cal_log)
     missing = [] if cal_outcome.status == "ok" else [f"calibrate:{rig}"]
+    if on_calibrated is not None:
+        on_calibrated(rig, cal if cal_outcome.status == "ok" else None)
     flutter_log = where / "analysis-flutter.log"
 
     def flutter_step() -> dict:
@@ -154,13 +162,53 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
 
 
 def _analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path, theory_dir: Path | None,
-                  log: Callable[[str], None], jobs: int = ANALYSIS_JOBS) -> list[_RigAnalysis]:
+                  log: Callable[[str], None], jobs: int = ANALYSIS_JOBS,
+                  on_calibrated: Callable[[str, Path | None], None] | None = None) -> list[_RigAnalysis]:
     """Every rig's :func:`_analyse_rig`, at most ``jobs`` analysis processes at a time; in the order of ``rigs``."""
     slots = threading.Semaphore(max(1, int(jobs)))
     with ThreadPoolExecutor(max_workers=max(1, len(rigs))) as pool:
-        futures = [pool.submit(_analyse_rig, rig, where, recording, theory_dir, log, slots)
+        futures = [pool.submit(_analyse_rig, rig, where, recording, theory_dir, log, slots, on_calibrated)
                    for rig, where in zip(rigs, wheres)]
         return [f.result() for f in futures]
+
+
+class _Replays:
+    """The optional Rerun files, one rig at a time in a worker thread, each started once its rig is calibrated."""
+
+    def __init__(self, opts: "CampaignOptions", recording: Path, wheres: dict[str, Path],
+                 log: Callable[[str], None]) -> None:
+        self._opts, self._recording, self._wheres, self._log = opts, recording, wheres, log
+        self._pool = ThreadPoolExecutor(max_workers=1)
+        self._futures: dict[str, Any] = {}
+        self._lock = threading.Lock()
+
+    def start(self, rig: str, calibration: Path | None) -> None:
+        """Queue the replay of ``rig`` (with its calibration when it has one)."""
+        i = list(self._opts.rigs).index(rig)
+        where = self._wheres[rig]
+        replay_log = where / "replay.log"
+        cmd = python_module_command("daq.cli") + ["replay", str(self._recording), "--save", str(where / "campaign.rrd"),
+                                                  "--force", "--run", run_id_of(rig, self._opts.seed + i)]
+        if calibration is not None:
+            cmd += ["--calibration", str(calibration)]
+        with self._lock:
+            self._futures[rig] = self._pool.submit(
+                _run_step, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), self._log,
+                log_path=replay_log, optional=True)
+
+    def finish(self, result: "CampaignResult") -> None:
+        """Wait for every replay; record the outcomes in the order of the rigs."""
+        self._pool.shutdown(wait=True)
+        for rig in self._opts.rigs:
+            future = self._futures.get(rig)
+            if future is None:  # the rig's analysis never reached its calibration
+                result.steps.append(StepOutcome(f"replay:{rig}", "skipped", message="its analysis did not run",
+                                                optional=True))
+                continue
+            outcome, value = future.result()
+            result.steps.append(outcome)
+            if value is not None and result.rrd is None:
+                result.rrd = self._wheres[rig] / "campaign.rrd"
 
 
 def _write_summary(out: Path, result: "CampaignResult") -> None:
@@ -249,8 +297,10 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
         where = out / rig if several else out
         where.mkdir(exist_ok=True)
         wheres.append(where)
+    replays = _Replays(opts, recording, dict(zip(opts.rigs, wheres)), log) if opts.replay else None
     t0 = time.perf_counter()
-    analyses = _analyse_rigs(opts.rigs, wheres, recording, out / "theory" if result.theory else None, log)
+    analyses = _analyse_rigs(opts.rigs, wheres, recording, out / "theory" if result.theory else None, log,
+                             on_calibrated=replays.start if replays is not None else None)
     result.timings_s["analysis"] = time.perf_counter() - t0
     for rig, where, analysis in zip(opts.rigs, wheres, analyses):
         result.steps.extend(analysis.outcomes)
@@ -275,21 +325,10 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
                 row["lco"] = [d for d in comparison if abs(d.get("alpha_deg", math.inf) - row["alpha_deg"]) < 1e-6]
                 result.summary.append({"rig": rig, **row})
     _write_summary(out, result)
-    if not opts.replay:
+    if replays is None:
         return
-    # the optional step, after every science output is on disk
-    for i, rig in enumerate(opts.rigs):
-        where = out / rig if several else out
-        rrd = where / "campaign.rrd"
-        replay_log = where / "replay.log"
-        t0 = time.perf_counter()
-        cmd = python_module_command("daq.cli") + ["replay", str(recording), "--save", str(rrd), "--force",
-                                "--run", run_id_of(rig, opts.seed + i)]
-        if rig in cals:
-            cmd += ["--calibration", str(cals[rig])]
-        ok = _step(result, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), log,
-                   log_path=replay_log, optional=True)
-        if ok is not None and result.rrd is None:
-            result.rrd = rrd
-        result.timings_s["replay"] = result.timings_s.get("replay", 0.0) + time.perf_counter() - t0
+    # the optional step: the replays started beside the analysis; what is left of them after it
+    t0 = time.perf_counter()
+    replays.finish(result)
+    result.timings_s["replay"] = time.perf_counter() - t0
     _write_summary(out, result)
