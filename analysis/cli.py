@@ -290,11 +290,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``analysis``; returns the exit status."""
+    from threadpoolctl import threadpool_limits
+
     from analysis.inputs.daq_input import DamagedRecordingError
 
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        # one BLAS thread: the analysis's products are small, and a second thread only spun (measured on the
+        # paper campaign's `analysis flutter`: the same wall time, 0.61 of the CPU), taking the core the
+        # campaign gives the report or the replay running beside it
+        with threadpool_limits(1, user_api="blas"):
+            return int(args.func(args) or 0)
     except DamagedRecordingError as exc:
         print(f"analysis {args.command}: damaged recording: {exc}", file=sys.stderr)
         return 3
