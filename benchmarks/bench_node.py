@@ -8,8 +8,8 @@ lateness distribution; the subscriber checks that every sequence number arrived 
 over a 1 MB queue per link: a missing sequence means this subscriber fell that far behind). Targets (issue 15): node/core >= 0.8 (full lattice), node ROM >= 150x, p99 compute < 25 %.
 
 The fast runs also print the core fed the node's own gust wash and the rig simulation alone (no Zenoh), and
-split the node's time per block into the still-air march, the gust's wash inside the march, the rig around
-the march and Zenoh with the node's loop. This machine's speed drifts by tens of per cent over seconds: run
+split the rig's time per block into the march, the turbulence generation and the rest, timed in the same
+blocks. This machine's speed drifts by tens of per cent over seconds: run
 it a few times and quote medians.
 
     python -m benchmarks.bench_node                 # 30 s real time (full) + 40 s fast, full and ROM
@@ -151,8 +151,10 @@ def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float
     return sim / (time.perf_counter() - t0), sim / (time.thread_time() - c0)
 
 
-def rig_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float, settle_s: float) -> tuple[float, float]:
-    """Real-time factors (wall, thread CPU) of the rig simulation alone (no Zenoh), over the dwell."""
+def rig_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float, settle_s: float) -> dict:
+    """The rig simulation alone (no Zenoh) over the dwell: real-time factor and its time per block split into
+    the aeroelastic march (``stepper.advance``), the turbulence generation (the gust probe's blocks) and the
+    rest of the rig, all timed in the same blocks (robust to the machine's drift)."""
     from tunnel_sim.rig.simulation import RigSimulation
 
     sim = RigSimulation(setup, seed=1, aero_model=model)
@@ -162,11 +164,27 @@ def rig_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float,
     sim.start()
     while sim.time_s < settle_s:
         sim.step_block()
-    t_sim0, t0, c0 = sim.time_s, time.perf_counter(), time.thread_time()
+    spent = {"march": 0.0, "turbulence": 0.0}
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] += time.perf_counter() - t
+        return wrapper
+
+    sim.stepper.advance = timed("march", sim.stepper.advance)
+    sim.gust_probe.normalised_block = timed("turbulence", sim.gust_probe.normalised_block)
+    t_sim0, t0 = sim.time_s, time.perf_counter()
+    blocks = 0
     while sim.time_s < sim_s:
         sim.step_block()
-    dt_sim = sim.time_s - t_sim0
-    return dt_sim / (time.perf_counter() - t0), dt_sim / (time.thread_time() - c0)
+        blocks += 1
+    wall = time.perf_counter() - t0
+    return {"rtf": (sim.time_s - t_sim0) / wall, "block_ms": 1e3 * wall / blocks,
+            "march_ms": 1e3 * spent["march"] / blocks, "turbulence_ms": 1e3 * spent["turbulence"] / blocks}
 
 
 def dwell_rtf(s: dict, settle_s: float) -> tuple[float, float]:
@@ -223,7 +241,8 @@ def main() -> int:
     if rows:
         print(f"{'model':>6} {'node RTF':>9} {'core RTF':>9} {'node/core':>10} | {'core+gust':>9} {'node/core+gust':>14} "
               f"| {'rig alone':>9} {'node/rig':>9} | {'node CPU/core CPU':>17} | {'node RTF whole run':>18}")
-        for model, (node_w, node_c), (core_w, core_c), (cg_w, _cg_c), (rig_w, _rig_c), whole in rows:
+        for model, (node_w, node_c), (core_w, core_c), (cg_w, _cg_c), rig, whole in rows:
+            rig_w = rig["rtf"]
             print(f"{model:>6} {node_w:9.1f} {core_w:9.1f} {node_w / core_w:10.2f} | {cg_w:9.1f} {node_w / cg_w:14.2f} "
                   f"| {rig_w:9.1f} {node_w / rig_w:9.2f} | {node_c / core_c:17.2f} | {whole:18.1f}")
         print("node: the dwell (fan settled), gust on, through Zenoh to a subscriber in another process; core: the same "
@@ -231,12 +250,12 @@ def main() -> int:
               "wash (the aerodynamic cost of the turbulence, not the rig's); rig alone: RigSimulation.step_block "
               "without Zenoh over the same dwell. Cores: mean of a run before and after the node's. CPU: simulated "
               "s per CPU s of the stepping thread. Targets: node/core >= 0.8 (full); node RTF >= 150 (rom)")
-        for model, (node_w, _), (core_w, _), (cg_w, _), (rig_w, _), _ in rows:
-            block = 1e3 * block_s
-            print(f"  {model}: per {block:g} ms block: march in still air {block / core_w:.2f} ms, + the gust's wash in "
-                  f"the march {block / cg_w - block / core_w:.2f}, + the rig around it (turbulence generation, resampling, "
-                  f"instruments, protection) {block / rig_w - block / cg_w:.2f}, + Zenoh and the node "
-                  f"{block / node_w - block / rig_w:.2f} = {block / node_w:.2f} ms")
+        for model, _, (core_w, _), (cg_w, _), rig, _ in rows:
+            rest = rig["block_ms"] - rig["march_ms"] - rig["turbulence_ms"]
+            print(f"  {model}, rig alone, per {1e3 * block_s:g} ms block (timed in the same blocks): march "
+                  f"{rig['march_ms']:.2f} ms (of which the gust's wash about {1 - cg_w / core_w:.0%}: the two cores' "
+                  f"ratio), turbulence generation {rig['turbulence_ms']:.2f}, the rest of the rig (resampling, "
+                  f"instruments, protection, bookkeeping) {rest:.2f} = {rig['block_ms']:.2f} ms")
     return 0
 
 
