@@ -192,21 +192,66 @@ def test_field_does_not_depend_on_how_calls_are_batched():
     assert np.array_equal(np.array(r1), np.array(r2))
 
 
-def test_stream_buffers_reused_or_grown_give_the_same_field():
-    """Short pages make the stream compact its buffers in place many times (stepping one step at a time) or
-    grow them (all the steps read at once): the same bits either way, and a discarded sample stays refused."""
-    cfg, n, page = C1, 5000, 64
-    x = np.array([0.75 * D])
-    stepped = FrozenGustField(cfg, 3, D, x_origin_m=0.75 * D, x_min_m=0.0, x_max_m=0.381, page_samples=page)
-    seq = np.empty(n)
-    for k in range(n):
-        seq[k] = stepped.normalised("vertical", x)[0]
-        stepped.advance()
-    at_once = FrozenGustField(cfg, 3, D, x_origin_m=0.75 * D, x_min_m=0.0, x_max_m=0.381, page_samples=page)
-    block = at_once.probe(x).normalised_block("vertical", n)[:, 0]
-    assert np.array_equal(block, seq)
+class _ConcatenatingStream:
+    """The paged generator as it was before its buffers (every page concatenated onto the kept window): the
+    oracle of the buffered one, whose values must be the same bits for any sequence of calls."""
+
+    def __init__(self, stream):
+        self.s = stream  # a fresh GustStream: its kernel spectrum, page, taps and generator are borrowed
+        self.noise = np.empty((stream._n_lines, 0))
+        self.noise_start = stream._noise_start
+        self.values = np.empty((stream._n_lines, 0))
+        self.start = stream._start
+
+    def window(self, hi):
+        s, m, page = self.s, self.s._m, self.s._page
+        while self.start + self.values.shape[1] <= hi:
+            s0 = self.start + self.values.shape[1]
+            while self.noise_start + self.noise.shape[1] < s0 + page + m:
+                self.noise = np.concatenate([self.noise, s._rng.standard_normal((s._n_lines, page))], axis=1)
+            i0 = s0 - m - self.noise_start
+            seg_hat = np.fft.rfft(self.noise[:, i0 : i0 + page + 2 * m], n=s._nfft, axis=1)
+            parts = np.stack([seg_hat.real.T, seg_hat.imag.T], axis=-1)
+            prod = np.matmul(s._kernel_hat, parts)
+            full = np.fft.irfft((prod[:, :, 0] + 1j * prod[:, :, 1]).T, n=s._nfft, axis=1)
+            self.values = np.concatenate([self.values, full[:, m : m + page]], axis=1)
+        return self.values, self.start
+
+    def discard_before(self, index):
+        drop = index - self.start
+        if drop > 4 * self.s._page:
+            self.values = self.values[:, drop:].copy()
+            self.start = index
+            keep = index - self.s._m - self.noise_start
+            self.noise = self.noise[:, keep:]
+            self.noise_start += keep
+
+
+@pytest.mark.parametrize("page", [64, 4096])
+def test_buffered_stream_is_the_concatenating_one_bit_for_bit(page):
+    """Reads of random lengths, long stretches advanced without a read (a tunnel off) and jumps past what was
+    generated: the buffers, reused, shifted and grown, give the same values as concatenating every page."""
+    cfg = TurbulenceConfig()  # isotropic: 2-D kernel on several lines
+    ref_field = FrozenGustField(cfg, 11, D, 0.75 * D, 0.0, 0.381, 0.5 * D, 0.0, 0.381, page_samples=page)
+    field = FrozenGustField(cfg, 11, D, 0.75 * D, 0.0, 0.381, 0.5 * D, 0.0, 0.381, page_samples=page)
+    ref = _ConcatenatingStream(ref_field._streams["vertical"])
+    stream = field._streams["vertical"]
+    rng = np.random.default_rng(0)
+    index = 0
+    for k in range(300):
+        n = int(rng.integers(1, 40 * page // 64))
+        if k % 40 < 8:  # tunnel off: advanced, never read; sometimes a jump of many pages
+            index += n * (6 if k % 40 == 7 else 1)
+        else:
+            lo, hi = index, index + n
+            values, start = stream.window(lo, hi)
+            ref_values, ref_start = ref.window(hi)
+            assert np.array_equal(values[:, lo - start : hi + 1 - start], ref_values[:, lo - ref_start : hi + 1 - ref_start])
+            index += n
+        stream.discard_before(index - 20)
+        ref.discard_before(index - 20)
     with pytest.raises(ValueError, match="already been discarded"):
-        stepped._streams["vertical"].window(n - 100, n)
+        stream.window(stream._start - 1, stream._start + 5)
 
 
 def test_bad_input():

@@ -54,16 +54,15 @@ class GustStream:
         if m:
             zero_phase[-m:] = kernel[:m]
         self._kernel_hat = np.ascontiguousarray(np.fft.rfft(zero_phase, axis=0).real)  # (F, J, K), real
-        # Noise and values live in preallocated buffers, appended in place page by page and compacted (the
-        # live columns moved to the front) only when full: a page costs its own samples, not a copy of the
-        # whole window. Column 0 of a buffer is field index ``*_start``; ``*_len`` columns are filled.
+        # Noise and values live in preallocated buffers, a page appended in place (it costs its own samples,
+        # not a copy of the whole window); column 0 of a buffer is field index ``*_start`` and ``*_len``
+        # columns are filled. discard_before moves the live columns to the front, as rarely as it always did.
         self._noise = np.empty((self._n_lines, 8 * self._page + 4 * self._m))
         self._noise_len = 0
         self._noise_start = first_index - self._m
         self._values = np.empty((self._n_lines, 8 * self._page))
         self._values_len = 0
         self._start = first_index
-        self._keep_from = first_index  # the oldest field index still needed (see discard_before)
 
     @property
     def n_lines(self) -> int:
@@ -96,34 +95,18 @@ class GustStream:
             self._values_len += self._page
 
     def _values_room(self, columns: int) -> None:
-        """Make room for ``columns`` more values: drop the discarded ones, else grow the buffer."""
-        if self._values_len + columns <= self._values.shape[1]:
-            return
-        drop = max(0, min(self._keep_from - self._start, self._values_len))
-        live = self._values_len - drop
-        if live + columns > self._values.shape[1]:
-            grown = np.empty((self._n_lines, 2 * (live + columns)))
-            grown[:, :live] = self._values[:, drop : self._values_len]
+        """Grow the value buffer if ``columns`` more do not fit."""
+        if self._values_len + columns > self._values.shape[1]:
+            grown = np.empty((self._n_lines, 2 * (self._values_len + columns)))
+            grown[:, : self._values_len] = self._values[:, : self._values_len]
             self._values = grown
-        elif drop:
-            self._values[:, :live] = self._values[:, drop : self._values_len].copy()
-        self._values_len = live
-        self._start += drop
 
     def _noise_room(self, columns: int) -> None:
-        """Make room for ``columns`` more noise samples (those before the oldest kept value's are dropped)."""
-        if self._noise_len + columns <= self._noise.shape[1]:
-            return
-        drop = max(0, min(self._keep_from - self._m - self._noise_start, self._noise_len))
-        live = self._noise_len - drop
-        if live + columns > self._noise.shape[1]:
-            grown = np.empty((self._n_lines, 2 * (live + columns)))
-            grown[:, :live] = self._noise[:, drop : self._noise_len]
+        """Grow the noise buffer if ``columns`` more do not fit."""
+        if self._noise_len + columns > self._noise.shape[1]:
+            grown = np.empty((self._n_lines, 2 * (self._noise_len + columns)))
+            grown[:, : self._noise_len] = self._noise[:, : self._noise_len]
             self._noise = grown
-        elif drop:
-            self._noise[:, :live] = self._noise[:, drop : self._noise_len].copy()
-        self._noise_len = live
-        self._noise_start += drop
 
     def window(self, lo: int, hi: int) -> tuple[NDArray[np.float64], int]:
         """Values (n_lines, k) covering field indices lo..hi, and the field index of column 0.
@@ -131,17 +114,36 @@ class GustStream:
         The array is the stream's C-contiguous buffer (its columns past those filled are not values): read
         it at once, flat with the row stride ``k``, and do not keep it across calls.
         """
-        if lo < self._keep_from or lo < self._start:
+        if lo < self._start:
             raise ValueError(
-                f"turbulence: field sample {lo} has already been discarded (oldest kept: {self._keep_from}); "
+                f"turbulence: field sample {lo} has already been discarded (oldest kept: {self._start}); "
                 "a point lies downstream of x_max_m"
             )
         self._ensure(hi)
         return self._values, self._start
 
     def discard_before(self, index: int) -> None:
-        """Field indices below ``index`` will not be asked for again (their storage is reused)."""
-        self._keep_from = max(self._keep_from, int(index))
+        """Forget the field before ``index`` once more than four pages of it are kept.
+
+        A jump past what was generated starts the next page at ``index`` (the noise stream continuing where
+        it was), exactly as before the buffers: the field is a function of the seed and the sequence of calls.
+        """
+        drop = index - self._start
+        if drop > 4 * self._page:
+            self._values_len = _drop_front(self._values, self._values_len, drop)
+            self._start = index
+            noise_keep = index - self._m - self._noise_start
+            self._noise_len = _drop_front(self._noise, self._noise_len, noise_keep)
+            self._noise_start += noise_keep
+
+
+def _drop_front(buffer: NDArray[np.float64], filled: int, drop: int) -> int:
+    """Move the filled columns after the first ``drop`` to the front of ``buffer``; the new filled count."""
+    if drop >= filled:
+        return 0
+    if drop > 0:
+        buffer[:, : filled - drop] = buffer[:, drop:filled].copy()
+    return filled - max(drop, 0)
 
 
 @functools.lru_cache(maxsize=16)
