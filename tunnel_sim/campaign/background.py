@@ -7,6 +7,7 @@ computed while the nodes run (on the second core: the tunnel node keeps one busy
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import traceback
 from typing import Any, Callable
 
@@ -16,6 +17,11 @@ __all__ = ["BackgroundCall"]
 def _child(conn: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
     try:
         from threadpoolctl import threadpool_limits
+
+        # below the nodes in the scheduler: the theory has until the run ends, the DAQ and the node's Zenoh
+        # threads have to keep up with the run
+        if hasattr(os, "nice"):
+            os.nice(10)
 
         with threadpool_limits(1):  # one BLAS thread: the tunnel node needs the other core
             value = fn(*args)
