@@ -21,9 +21,9 @@ import dataclasses
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.wash_kernel import wash_rows
 from tunnel_sim.aeroelastic.marching import MarchResult, MarchState, march
 from tunnel_sim.aeroelastic.system import AeroelasticModel, AeroelasticSystem
+from tunnel_sim.aeroelastic.wash_kernel import wash_rows
 from tunnel_sim.arrays import Array
 
 __all__ = ["AeroelasticStepper"]
@@ -119,8 +119,8 @@ class AeroelasticStepper:
         absent = np.empty((n_steps, 0))
         gw = absent if gust_w_mps is None else np.asarray(gust_w_mps, dtype=float).reshape(n_steps, -1)
         gu = absent if gust_u_mps is None else np.asarray(gust_u_mps, dtype=float).reshape(n_steps, -1)
-        for name, g in (("gust_w_mps", gw), ("gust_u_mps", gu)):
-            if g.shape[1] not in (0, 1, n_points):
+        for name, given, g in (("gust_w_mps", gust_w_mps, gw), ("gust_u_mps", gust_u_mps, gu)):
+            if given is not None and g.shape[1] not in (1, n_points):
                 raise ValueError(f"{name} has {g.shape[1]} columns per step; expected 1 or {n_points}")
         w = np.empty((n_steps, n_points))
         # one compiled pass, the same arithmetic as -alpha0 * (1 + 2 gu / U) - gw / U element by element
