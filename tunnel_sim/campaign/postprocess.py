@@ -196,6 +196,10 @@ class _Replays:
                 _run_step, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), self._log,
                 log_path=replay_log, optional=True)
 
+    def cancel(self) -> None:
+        """Drop the replays not started yet (an interrupted analysis); a running one ends with its process."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
     def finish(self, result: "CampaignResult") -> None:
         """Wait for every replay; record the outcomes in the order of the rigs."""
         self._pool.shutdown(wait=True)
@@ -290,7 +294,6 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
             result.theory = out / "theory" / "theory.json"
     result.timings_s["theory"] = time.perf_counter() - t0
     several = len(opts.rigs) > 1
-    cals: dict[str, Path] = {}
     wheres = []
     for rig in opts.rigs:
         # one rig: everything at the top of --out; several: one folder per rig
@@ -299,17 +302,19 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
         wheres.append(where)
     replays = _Replays(opts, recording, dict(zip(opts.rigs, wheres)), log) if opts.replay else None
     t0 = time.perf_counter()
-    analyses = _analyse_rigs(opts.rigs, wheres, recording, out / "theory" if result.theory else None, log,
-                             on_calibrated=replays.start if replays is not None else None)
+    try:
+        analyses = _analyse_rigs(opts.rigs, wheres, recording, out / "theory" if result.theory else None, log,
+                                 on_calibrated=replays.start if replays is not None else None)
+    except BaseException:
+        if replays is not None:  # interrupted: the replays still queued are not started
+            replays.cancel()
+        raise
     result.timings_s["analysis"] = time.perf_counter() - t0
     for rig, where, analysis in zip(opts.rigs, wheres, analyses):
         result.steps.extend(analysis.outcomes)
         flutter_json = analysis.flutter_json
-        if result.step_status(f"calibrate:{rig}") == "ok":
-            cal = where / "calibration.json"
-            cals[rig] = cal
-            if result.calibration is None:
-                result.calibration = cal
+        if result.step_status(f"calibrate:{rig}") == "ok" and result.calibration is None:
+            result.calibration = where / "calibration.json"
         if result.report is None and result.step_status(f"report:{rig}") == "ok":
             result.report = next(iter(sorted((where / "report").glob("*.md"))), None)
         if flutter_json is not None:
