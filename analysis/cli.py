@@ -9,7 +9,9 @@ Commands (JSON keys fixed; scripts read them)::
             "skipped_dwells": [{"speed_mps", "alpha_deg", "start_s", "end_s", "status", "lost_spans_s"}, ...]}
     analysis flutter FILE... --calibration CAL.json [--json]
         -> {"angles": [{"alpha_deg", "onset_speed_mps", "onset_frequency_hz", "subcritical_estimate_mps", ...}]}
-    analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR
+    analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR [--flutter-json ONSET.json]
+        (--flutter-json: also the onset document of ``analysis flutter --json``, from the same dwell
+        analysis, written before the figures)
 
 FILE is an MCAP recording of the DAQ (its numbered segments are read too); every run in it is analysed. Only
 the instrument channels, the tunnel state, the events and the run description are read, never the truth
@@ -198,13 +200,25 @@ def cmd_lco(args: argparse.Namespace) -> int:
     return 0
 
 
+def _onset_document(angles: Sequence[Any]) -> dict[str, Any]:
+    """The JSON document of ``analysis flutter --json`` (and ``report --flutter-json``)."""
+    return {"angles": [a.to_json() for a in angles]}
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``text`` to ``path`` through a temporary file beside it: a reader sees the whole file or none."""
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
 def cmd_flutter(args: argparse.Namespace) -> int:
     from analysis.report.pipeline import analyse_flutter
 
     _, swept, results = _analyse(args)
     angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args))
     if args.json:
-        _print_json({"angles": [a.to_json() for a in angles]})
+        _print_json(_onset_document(angles))
         return 0
 
     def fmt(x: float | None, spec: str = ".2f") -> str:
@@ -224,8 +238,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     from analysis.report.theory import load_theory
 
     theory = load_theory(args.theory) if args.theory else None
+    onset_path = Path(args.flutter_json) if args.flutter_json else None
+    if onset_path is not None and not onset_path.parent.is_dir():
+        raise AnalysisInputError(f"--flutter-json {args.flutter_json}: no such directory {str(onset_path.parent)!r}")
     cal, swept, results = _analyse(args)
     angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args))
+    if onset_path is not None:  # before the figures: the onset stands even if a figure fails
+        _write_atomically(onset_path, strict_json.dumps(_onset_document(angles), indent=1))
+        print(f"flutter onset written to {onset_path}")
     path = write_report(args.out, results, angles, swept, cal, theory, highpass_hz=args.highpass_hz)
     print(f"report written to {path}")
     return 0
@@ -284,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--theory", metavar="DIR", default=None, help="theory data set (tunnel-sim theory --out DIR)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--flutter-json", default=None, dest="flutter_json", metavar="ONSET.json",
+                   help="also write the onset document of 'analysis flutter --json' (the same dwell analysis, "
+                        "done once), before the figures")
     p.set_defaults(func=cmd_report)
     return parser
 

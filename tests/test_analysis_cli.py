@@ -82,7 +82,13 @@ def test_calibrate_lco_flutter_and_report(files, capsys):
     theory.mkdir()
     (theory / "flutter.json").write_text(json.dumps(
         {"flutter": [{"alpha_deg": 0, "flutter_speed_mps": 42.8, "flutter_frequency_hz": 23.1, "inplane_bc": "zero"}]}))
-    assert main(["report", str(sweep), "--calibration", str(cal), "--theory", str(theory), "--out", str(d / "rep")]) == 0
+    onset = d / "onset.json"
+    assert main(["report", str(sweep), "--calibration", str(cal), "--theory", str(theory), "--out", str(d / "rep"),
+                 "--flutter-json", str(onset)]) == 0
+    assert "flutter onset written to" in capsys.readouterr().out
+    # the report's onset document is flutter's, from the same dwell analysis (the campaign runs only the report)
+    assert json.loads(onset.read_text()) == fl
+    assert not onset.with_name("onset.json.part").exists()
     text = (d / "rep" / "report.md").read_text()
     assert "| 0 | 44 | " in text and "| 3 | 46 | " in text
     pngs = sorted(p.name for p in (d / "rep").glob("*.png"))
@@ -94,6 +100,9 @@ def test_calibrate_lco_flutter_and_report(files, capsys):
 
 def test_bad_input_gives_a_specific_error_and_status_2(files, tmp_path, capsys):
     d, sweep, cal_mcap = files
+    assert main(["report", str(sweep), "--calibration", str(tmp_path / "none.json"), "--out", str(tmp_path / "r"),
+                 "--flutter-json", str(tmp_path / "no" / "such" / "onset.json")]) == 2
+    assert "--flutter-json" in capsys.readouterr().err and not (tmp_path / "r").exists()
     assert main(["lco", str(sweep), "--calibration", str(tmp_path / "none.json")]) == 2
     assert "cannot read calibration file" in capsys.readouterr().err
     assert main(["lco", str(tmp_path / "missing.mcap"), "--calibration", str(tmp_path / "none.json")]) == 2

@@ -42,16 +42,25 @@ if wait_for:  # run only alongside that step: it must start while this one runs
             print(f"{wait_for} never started while {step} ran", file=sys.stderr)
             sys.exit(5)
         time.sleep(0.01)
-if rig in os.environ.get("FAKE_FAIL_" + step, "").split(","):
-    print(f"{step} broken on purpose for {rig}", file=sys.stderr)
-    sys.exit(3)
+
+def fail_if_asked(what):
+    if rig in os.environ.get("FAKE_FAIL_" + what, "").split(","):
+        print(f"{what} broken on purpose for {rig}", file=sys.stderr)
+        sys.exit(3)
+
+
+# FAKE_FAIL_flutter: the report's dwell analysis fails (no onset, no report); FAKE_FAIL_report: a figure
+# fails after the onset document was written
+fail_if_asked("flutter" if step == "report" else step)
 if step == "calibrate":
     Path(args[args.index("--out") + 1]).write_text("{}")
-elif step == "flutter":
-    print(json.dumps({"angles": [{"alpha_deg": 0.0, "onset_speed_mps": 44.0, "onset_speed_uncertainty_mps": 1.0}]}))
 elif step == "replay":
     Path(args[args.index("--save") + 1]).write_bytes(b"rrd")
 elif step == "report":
+    if "--flutter-json" in args:
+        Path(args[args.index("--flutter-json") + 1]).write_text(json.dumps(
+            {"angles": [{"alpha_deg": 0.0, "onset_speed_mps": 44.0, "onset_speed_uncertainty_mps": 1.0}]}))
+    fail_if_asked("report")
     out = Path(args[args.index("--out") + 1])
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.md").write_text("# report\n")
@@ -77,6 +86,10 @@ def fake_analysis(tmp_path, monkeypatch):
 def _post_process(tmp_path: Path, rigs: tuple[str, ...], replay: bool = False) -> tuple[CampaignResult, dict]:
     out = tmp_path / "out"
     out.mkdir()
+    return _post_process_in(out, rigs, replay)
+
+
+def _post_process_in(out: Path, rigs: tuple[str, ...], replay: bool = False) -> tuple[CampaignResult, dict]:
     recording = out / "recording.mcap"
     recording.write_bytes(b"")  # the fake analysis does not read it
     opts = CampaignOptions(plan=CampaignPlan(alphas_deg=(0.0,), speeds_mps=(44.0,), dwell_s=10.0), out_dir=out,
@@ -91,20 +104,42 @@ def _timeline(marks: Path) -> list[tuple[str, str, float, float]]:
     return [(step, rig, float(t0), float(t1)) for step, rig, t0, t1 in rows]
 
 
-def test_flutter_and_report_of_a_rig_run_side_by_side(tmp_path, fake_analysis, monkeypatch):
-    # flutter and report each exit with an error unless the other starts while it runs
-    monkeypatch.setenv("FAKE_WAIT_flutter_default", "report-default")
-    monkeypatch.setenv("FAKE_WAIT_report_default", "flutter-default")
+def test_one_report_process_gives_the_onset_and_the_report_after_the_calibration(tmp_path, fake_analysis):
     result, summary = _post_process(tmp_path, ("default",))
+    out = tmp_path / "out"
     assert [(s["name"], s["status"]) for s in summary["steps"]] == [
         ("calibrate:default", "ok"), ("flutter:default", "ok"), ("report:default", "ok")]
     assert summary["failed_steps"] == []
     assert [r["onset_speed_mps"] for r in summary["summary"]] == [44.0]
-    assert result.report == tmp_path / "out" / "report" / "report.md"
-    assert result.calibration == tmp_path / "out" / "calibration.json"
+    assert json.loads((out / "flutter.json").read_text())["angles"][0]["onset_speed_mps"] == 44.0
+    assert result.report == out / "report" / "report.md"
+    assert result.calibration == out / "calibration.json"
     times = {step: (t0, t1) for step, _, t0, t1 in _timeline(fake_analysis)}
-    assert set(times) == {"calibrate", "flutter", "report"}
-    assert times["calibrate"][1] <= min(times["flutter"][0], times["report"][0]), "both wait for the calibration"
+    assert set(times) == {"calibrate", "report"}, "the dwell analysis runs once, in the report's process"
+    assert times["calibrate"][1] <= times["report"][0], "the report waits for the calibration"
+    args = json.loads((fake_analysis / "args-report-default").read_text())
+    assert args[args.index("--flutter-json") + 1] == str(out / "flutter.json")
+    steps = {s["name"]: s for s in summary["steps"]}
+    assert 0.0 <= steps["flutter:default"]["seconds"] <= steps["report:default"]["seconds"] + 1.0
+    assert steps["flutter:default"]["log"] == str(out / "analysis-report.log")
+
+
+def test_a_failed_figure_costs_the_report_not_the_onset_and_a_stale_onset_never_counts(tmp_path, fake_analysis,
+                                                                                        monkeypatch):
+    monkeypatch.setenv("FAKE_FAIL_report", "rigA")
+    monkeypatch.setenv("FAKE_FAIL_flutter", "rigB")
+    out = tmp_path / "out"
+    (out / "rigB").mkdir(parents=True)
+    (out / "rigB" / "flutter.json").write_text(json.dumps({"angles": [{"alpha_deg": 0.0, "onset_speed_mps": 1.0}]}))
+    result, summary = _post_process_in(out, ("rigA", "rigB"))
+    assert [(s["name"], s["status"]) for s in summary["steps"]] == [
+        ("calibrate:rigA", "ok"), ("flutter:rigA", "ok"), ("report:rigA", "failed"),
+        ("calibrate:rigB", "ok"), ("flutter:rigB", "failed"), ("report:rigB", "failed")]
+    steps = {s["name"]: s for s in summary["steps"]}
+    assert "report broken on purpose" in steps["report:rigA"]["message"]
+    assert "flutter broken on purpose" in steps["flutter:rigB"]["message"]
+    assert [(r["rig"], r["onset_speed_mps"]) for r in summary["summary"]] == [("rigA", 44.0)]
+    assert not (out / "rigB" / "flutter.json").exists(), "the earlier run's onset was not taken for this one's"
 
 
 def test_failures_stay_isolated_and_steps_keep_the_sequential_order(tmp_path, fake_analysis, monkeypatch):
@@ -118,15 +153,16 @@ def test_failures_stay_isolated_and_steps_keep_the_sequential_order(tmp_path, fa
     out = tmp_path / "out"
     assert [(s["name"], s["status"]) for s in summary["steps"]] == [
         ("calibrate:rigA", "ok"), ("flutter:rigA", "ok"), ("report:rigA", "ok"),
-        ("calibrate:rigB", "ok"), ("flutter:rigB", "failed"), ("report:rigB", "ok"),
+        ("calibrate:rigB", "ok"), ("flutter:rigB", "failed"), ("report:rigB", "failed"),
         ("calibrate:rigC", "failed"), ("flutter:rigC", "skipped"), ("report:rigC", "skipped")]
-    assert summary["failed_steps"] == ["flutter:rigB", "calibrate:rigC", "flutter:rigC", "report:rigC"]
+    assert summary["failed_steps"] == ["flutter:rigB", "report:rigB", "calibrate:rigC", "flutter:rigC",
+                                       "report:rigC"]
     steps = {s["name"]: s for s in summary["steps"]}
     assert "broken on purpose" in steps["flutter:rigB"]["message"]
-    assert steps["flutter:rigB"]["log"] == str(out / "rigB" / "analysis-flutter.log")
+    assert steps["flutter:rigB"]["log"] == str(out / "rigB" / "analysis-report.log")
     assert steps["report:rigC"]["message"] == "needs calibrate:rigC"
     assert [r["rig"] for r in summary["summary"]] == ["rigA"]  # only the rig whose onset was found
-    assert (out / "rigB" / "report" / "report.md").exists() and not (out / "rigB" / "flutter.json").exists()
+    assert not (out / "rigB" / "report" / "report.md").exists() and not (out / "rigB" / "flutter.json").exists()
     assert not (out / "rigC" / "report").exists()
     assert result.calibration == out / "rigA" / "calibration.json"
     # never more than ANALYSIS_JOBS analysis processes at once

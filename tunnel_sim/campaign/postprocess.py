@@ -3,18 +3,20 @@ the optional Rerun file last; each step isolated (:func:`_step`), so that a fail
 their outputs.
 
 The analysis steps are separate processes, run :data:`ANALYSIS_JOBS` at a time: every rig's calibration
-starts at once, and a rig's flutter onset and report (which need only its calibration) run side by side. Their
-outcomes are recorded in the sequential order whatever order they finish in (per rig calibrate, flutter,
-report), so summary.json reads the same as when they ran one after another.
+starts at once, then its report, which also writes the flutter onset (``analysis report --flutter-json``:
+the dwell analysis, the larger part of both, done once). Their outcomes are recorded in the sequential order
+whatever order they finish in (per rig calibrate, flutter, report), so summary.json reads the same as when
+they ran one after another.
 
 The optional Rerun file of a rig needs only its calibration: it starts as soon as that is done, one replay
-at a time, beside the flutter onset and the report (outside the analysis slots: the conversion mostly waits
-on the file and Rerun's encoder). summary.json is written when the science steps are done, whatever the
+at a time, beside the report (outside the analysis slots: the conversion mostly waits on the file and
+Rerun's encoder). summary.json is written when the science steps are done, whatever the
 replay is doing, and written again with the replays' outcomes once they have finished.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import threading
@@ -120,8 +122,13 @@ class _RigAnalysis:
 def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None, log: Callable[[str], None],
                  slots: threading.Semaphore,
                  on_calibrated: Callable[[str, Path | None], None] | None = None) -> _RigAnalysis:
-    """calibrate, then flutter and report side by side (each needs only the calibration); each process holds
-    one of ``slots`` while it runs. ``on_calibrated(rig, calibration or None)`` is called between the two."""
+    """calibrate, then the report, which also writes the onset document (``--flutter-json``): one dwell
+    analysis for both. Each process holds one of ``slots`` while it runs. ``on_calibrated(rig, calibration or
+    None)`` is called between the two.
+
+    The flutter step is ok when the report process wrote ``flutter.json`` (it does so before its figures, so
+    a failed figure costs the report, not the onset); its seconds are those until the file was there.
+    """
     sel = ["--rig", rig]
     cal = where / "calibration.json"
     analysis = python_module_command("analysis.cli")
@@ -138,26 +145,30 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
     missing = [] if cal_outcome.status == "ok" else [f"calibrate:{rig}"]
     if on_calibrated is not None:
         on_calibrated(rig, cal if cal_outcome.status == "ok" else None)
-    flutter_log = where / "analysis-flutter.log"
-
-    def flutter_step() -> dict:
-        proc = checked(analysis + ["flutter", str(recording), "--calibration", str(cal), "--json"] + sel,
-                       flutter_log, f"analysis flutter ({rig})")
-        doc = json.loads(proc.stdout)
-        (where / "flutter.json").write_text(strict_json.dumps(doc, indent=1), encoding="utf-8")
-        return doc
-
+    onset_path = where / "flutter.json"
+    onset_path.unlink(missing_ok=True)  # only this run's onset counts
     report_log = where / "analysis-report.log"
-    report_cmd = analysis + ["report", str(recording), "--calibration", str(cal), "--out", str(where / "report")] + sel
+    report_cmd = analysis + ["report", str(recording), "--calibration", str(cal), "--out", str(where / "report"),
+                             "--flutter-json", str(onset_path)] + sel
     if theory_dir is not None:
         report_cmd += ["--theory", str(theory_dir)]
-    with ThreadPoolExecutor(max_workers=1) as side:
-        report = side.submit(_run_step, f"report:{rig}",
-                             lambda: checked(report_cmd, report_log, f"analysis report ({rig})"), log,
-                             log_path=report_log, missing=missing)
-        flutter_outcome, flutter_json = _run_step(f"flutter:{rig}", flutter_step, log, log_path=flutter_log,
-                                                  missing=missing)
-        report_outcome, _ = report.result()
+    started_at = time.time()
+    report_outcome, _ = _run_step(f"report:{rig}", lambda: checked(report_cmd, report_log,
+                                                                    f"analysis report ({rig})"),
+                                  log, log_path=report_log, missing=missing)
+    flutter_json = None
+    if report_outcome.status == "skipped":
+        flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}")
+    else:
+        try:
+            flutter_json = json.loads(onset_path.read_text(encoding="utf-8"))
+            seconds = max(0.0, onset_path.stat().st_mtime - started_at)
+            flutter_outcome = StepOutcome(f"flutter:{rig}", "ok", seconds, "", str(report_log))
+        except (OSError, json.JSONDecodeError):
+            message = report_outcome.message or f"the report wrote no onset document {str(onset_path)!r}"
+            flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}", status="failed",
+                                                  message=message)
+            log(f"campaign: step flutter:{rig} FAILED: {message} (log: {report_log})")
     return _RigAnalysis(rig, where, [cal_outcome, flutter_outcome, report_outcome], flutter_json)
 
 
