@@ -121,6 +121,26 @@ def _order(sequence: list[int]) -> np.ndarray:
 
 
 def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Every sample's time, s: block ``b``'s ``k``-th sample at ``t0_s[b] + k * period_s[b]``.
+
+    Parameters
+    ----------
+    t0_s, period_s, counts : ndarray, shape (n_blocks,)
+        Each block's first sample time (s), sample period (s) and number of samples.
+
+    Returns
+    -------
+    ndarray, shape (counts.sum(),)
+        The same IEEE operations per sample whichever path: blocks of one length and one period (a run's
+        usual blocks) are one broadcast, without the sample-length index arrays the general path repeats
+        (on the paper campaign's 6.8 million samples a channel, those cost most of the recording's load).
+    """
+    t0_s = np.asarray(t0_s, dtype=np.float64)
+    period_s = np.asarray(period_s, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    if counts.size and np.all(counts == counts[0]) and np.all(period_s == period_s[0]):
+        offsets = np.arange(int(counts[0]), dtype=np.int64) * period_s[0]
+        return (t0_s[:, None] + offsets[None, :]).reshape(-1)
     total = int(counts.sum())
     starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
     k = np.arange(total) - np.repeat(starts, counts)

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
@@ -260,3 +262,23 @@ def test_session_config_defaults_and_errors(tmp_path):
     good.write_text('{ mode: "peer", scouting: { multicast: { enabled: false } } }')
     cfg = zenoh_config(config_file=good, listen=["tcp/127.0.0.1:0"])
     assert json.loads(cfg.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1e4, 1e4), st.sampled_from([1e-4, 5e-4, 1.0 / 3.0, 0.005]),
+                          st.integers(1, 40)), min_size=1, max_size=30),
+       st.booleans())
+def test_sample_times_are_each_blocks_t0_plus_k_periods_bit_for_bit(blocks, uniform):
+    # the broadcast path for blocks of one length and period gives the general path's bits
+    from daq.reader import _sample_times
+
+    if uniform:
+        blocks = [(t0, blocks[0][1], blocks[0][2]) for t0, _, _ in blocks]
+    t0 = np.array([b[0] for b in blocks])
+    period = np.array([b[1] for b in blocks])
+    counts = np.array([b[2] for b in blocks], dtype=np.int64)
+    expected = np.concatenate([t0[i] + np.arange(counts[i]) * np.repeat(period[i], counts[i])
+                               for i in range(len(blocks))])
+    got = _sample_times(t0, period, counts)
+    assert got.shape == expected.shape and got.dtype == np.float64
+    assert np.array_equal(got.view(np.int64), expected.view(np.int64))

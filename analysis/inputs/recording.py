@@ -65,7 +65,7 @@ class Signal:
         v = _as_1d_float(f"{self.name}.values", self.values)
         if t.shape != v.shape:
             raise AnalysisInputError(f"{self.name}: {t.size} times but {v.size} values")
-        if t.size >= 2 and not np.all(np.diff(t) > 0.0):
+        if t.size >= 2 and not np.all(t[1:] > t[:-1]):  # diff(t) > 0, without its n-sample temporary
             raise AnalysisInputError(f"{self.name}: sample times are not strictly increasing")
         if not np.all(np.isfinite(v)):
             raise AnalysisInputError(f"{self.name}: {int(np.sum(~np.isfinite(v)))} non-finite sample values")
