@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -169,6 +170,34 @@ def test_same_seed_same_output_different_seed_different(base_setup):
     q3, _ = record(4)
     assert np.array_equal(q1, q2) and np.array_equal(s1, s2)
     assert not np.allclose(q1, q3)
+
+
+def test_turbulence_pages_computed_ahead_on_a_thread_give_the_same_rig_bit_for_bit(base_setup):
+    # the node computes the turbulence's next page on a second thread: a flight, a stretch with the tunnel off
+    # (the field advanced unread, a jump past what was made) and a restart take pages ahead and skip some
+    cfg = SimConfig()  # the default rig: both components, spanwise isotropic, sensor noise on
+
+    def record(prefetch: bool):
+        sim = make_sim(base_setup, cfg, seed=5)
+        out = []
+        with ThreadPoolExecutor(max_workers=1) as pages:
+            if prefetch:
+                sim.prefetch_turbulence_with(pages)
+            sim.set_speed(40.0)
+            sim.start()
+            out += run_blocks(sim, 60)
+            sim.stop()
+            out += run_blocks(sim, 60)
+            sim.start()
+            out += run_blocks(sim, 60)
+        taken = sum(st.pages_taken_ahead for st in sim.gust._streams.values())
+        return (np.concatenate([b.truth.q_modal for b in out]),
+                np.concatenate([np.concatenate([s.volts for s in b.sensors]) for b in out]), taken)
+
+    q_in_place, volts_in_place, none_taken = record(False)
+    q_ahead, volts_ahead, taken = record(True)
+    assert none_taken == 0 and taken > 0
+    assert np.array_equal(q_in_place, q_ahead) and np.array_equal(volts_in_place, volts_ahead)
 
 
 def test_protection_trips_on_divergence_and_keeps_stepping(base_setup, monkeypatch):

@@ -1,6 +1,8 @@
 """Frozen gust field: spectra (theory and generated), variance, seeding, convection, speed changes."""
 
 import math
+import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -228,14 +230,27 @@ class _ConcatenatingStream:
 
 
 @pytest.mark.parametrize("page", [64, 4096])
-def test_buffered_stream_is_the_concatenating_one_bit_for_bit(page):
+@pytest.mark.parametrize("prefetch", [False, True], ids=["in-place", "pages-ahead-on-a-thread"])
+def test_buffered_stream_is_the_concatenating_one_bit_for_bit(page, prefetch):
     """Reads of random lengths, long stretches advanced without a read (a tunnel off) and jumps past what was
-    generated: the buffers, reused, shifted and grown, give the same values as concatenating every page."""
+    generated: the buffers, reused, shifted and grown, give the same values as concatenating every page; so
+    do pages computed ahead on another thread (taken where they fit, their noise queued where not)."""
     cfg = TurbulenceConfig()  # isotropic: 2-D kernel on several lines
     ref_field = FrozenGustField(cfg, 11, D, 0.75 * D, 0.0, 0.381, 0.5 * D, 0.0, 0.381, page_samples=page)
     field = FrozenGustField(cfg, 11, D, 0.75 * D, 0.0, 0.381, 0.5 * D, 0.0, 0.381, page_samples=page)
     ref = _ConcatenatingStream(ref_field._streams["vertical"])
     stream = field._streams["vertical"]
+    with ThreadPoolExecutor(max_workers=1) as pages:
+        if prefetch:
+            field.prefetch_with(pages)
+        _read_like_a_tunnel(stream, ref, page)
+    if prefetch:  # the thread's pages were used (not only the fallback), and not every time (jumps)
+        assert 0 < stream.pages_taken_ahead
+    else:
+        assert stream.pages_taken_ahead == 0
+
+
+def _read_like_a_tunnel(stream, ref, page: int) -> None:
     rng = np.random.default_rng(0)
     index = 0
     for k in range(300):
@@ -250,6 +265,8 @@ def test_buffered_stream_is_the_concatenating_one_bit_for_bit(page):
             index += n
         stream.discard_before(index - 20)
         ref.discard_before(index - 20)
+        if k % 7 == 3:
+            time.sleep(0.002)  # sometimes the page ahead is ready when it is needed, sometimes not
     with pytest.raises(ValueError, match="already been discarded"):
         stream.window(stream._start - 1, stream._start + 5)
 

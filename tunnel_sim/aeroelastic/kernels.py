@@ -322,7 +322,7 @@ def _add_vortex_lift(fv1: Array, tv: Array, res: Array, jac: Array) -> None:
             jac[i, j] -= 0.5 * tv[i, j]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # the node computes turbulence pages on another thread meanwhile
 def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array, v: Array, drive: MarchDrive,
                  lev: tuple, out: MarchHistory) -> int:
     """March ``n_steps = out.q.shape[0]`` steps from ``(s, q, v)`` (not modified), filling ``out``.

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 import platform
 import threading
+from concurrent.futures import ThreadPoolExecutor
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -364,6 +365,10 @@ class TunnelNode:
         self._put(self.run_pub, self.run_info)
         wall0 = time.monotonic()
         t_wall_start = time.perf_counter()
+        # the turbulence's next FFT page is computed on a second thread while the block marches (the same
+        # field bit for bit; the march releases the GIL)
+        pages = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"{self.rig}-turbulence-pages")
+        sim.prefetch_turbulence_with(pages)
         try:
             while True:
                 self._apply_due_commands()
@@ -394,6 +399,8 @@ class TunnelNode:
                 self._answer(query)
         finally:
             elapsed = time.perf_counter() - t_wall_start
+            sim.prefetch_turbulence_with(None)
+            pages.shutdown(wait=True, cancel_futures=True)
         return {"run_id": self.run_id, "blocks": sim.block_index, "sim_time_s": sim.time_s, "wall_time_s": elapsed,
                 "real_time_factor": sim.time_s / elapsed if elapsed > 0 else float("inf"), "clock": self.clock_summary(),
                 "commands": self.commands_applied}

@@ -43,6 +43,7 @@ state they act on and the stepping).
 from __future__ import annotations
 
 import math
+from concurrent.futures import Executor
 from typing import Any
 
 import numpy as np
@@ -262,6 +263,14 @@ class RigSimulation(RigControl):
         if abs(u_now - target) <= 0.5 * quantum:
             return target
         return round(u_now / quantum) * quantum
+
+    def prefetch_turbulence_with(self, executor: Executor | None) -> None:
+        """Compute the turbulence's next pages on ``executor`` while blocks march (None: in the block, as needed).
+
+        The outputs are the same bit for bit (:class:`~tunnel_sim.rig.gust_stream.GustStream`); the executor is
+        the caller's (the node's), who shuts it down.
+        """
+        self.gust.prefetch_with(executor)
 
     def warm_up(self) -> None:
         """Compile the marcher and build the still-air system on a scratch stepper (state untouched)."""

@@ -36,6 +36,7 @@ squares' 0.75 d) are interpolated (bi)linearly; points on the grid get the exact
 from __future__ import annotations
 
 import math
+from concurrent.futures import Executor
 from typing import NamedTuple
 
 import numba
@@ -159,6 +160,15 @@ class FrozenGustField:
             if on and cfg.intensity > 0.0:
                 kernel = cached_kernel(float(spacing_m), float(cfg.length_scale_m), cfg.spectrum, component, n_lines)
                 self._streams[component] = GustStream(kernel, rng, first, int(page_samples))
+
+    def prefetch_with(self, executor: Executor | None) -> None:
+        """Compute each stream's next page on ``executor`` while the caller goes on (None: here, when needed).
+
+        The field is the same bit for bit (:class:`~tunnel_sim.rig.gust_stream.GustStream`); the executor is
+        the caller's (the node's), who shuts it down.
+        """
+        for stream in self._streams.values():
+            stream.prefetch_with(executor)
 
     @property
     def step_index(self) -> int:
