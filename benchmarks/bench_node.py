@@ -7,8 +7,9 @@ just before the node), the p99 compute per block as a fraction of the block in t
 lateness distribution; the subscriber checks that every sequence number arrived (the node publishes with DROP
 over a 1 MB queue per link: a missing sequence means this subscriber fell that far behind). Targets (issue 15): node/core >= 0.8 (full lattice), node ROM >= 150x, p99 compute < 25 %.
 
-The fast runs also print the core fed the node's own gust wash and the rig simulation alone (no Zenoh), and
-split the rig's time per block into the march, the turbulence generation and the rest, timed in the same
+The fast runs also print the core fed the node's own gust wash and the rig simulation alone (no Zenoh, its
+turbulence pages computed ahead on a second thread as in the node), and split the rig's time per block into
+the march, the turbulence (the field's samples and any wait for a page) and the rest, timed in the same
 blocks. This machine's speed drifts by tens of per cent over seconds: run
 it a few times and quote medians.
 
@@ -153,11 +154,21 @@ def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float
 
 def rig_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float, settle_s: float) -> dict:
     """The rig simulation alone (no Zenoh) over the dwell: real-time factor and its time per block split into
-    the aeroelastic march (``stepper.advance``), the turbulence generation (the gust probe's blocks) and the
-    rest of the rig, all timed in the same blocks (robust to the machine's drift)."""
+    the aeroelastic march (``stepper.advance``), the turbulence (the gust probe's blocks: the field's samples
+    and any wait for a page, its pages computed ahead on a second thread as the node does) and the rest of the
+    rig, all timed in the same blocks (robust to the machine's drift)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from tunnel_sim.rig.simulation import RigSimulation
 
-    sim = RigSimulation(setup, seed=1, aero_model=model)
+    with ThreadPoolExecutor(max_workers=1) as pages:
+        sim = RigSimulation(setup, seed=1, aero_model=model)
+        sim.prefetch_turbulence_with(pages)
+        return _timed_dwell(sim, speed_mps, alpha_deg, sim_s, settle_s)
+
+
+def _timed_dwell(sim, speed_mps: float, alpha_deg: float, sim_s: float, settle_s: float) -> dict:
+    """:func:`rig_rtf`'s dwell on a built rig."""
     sim.warm_up()
     sim.set_alpha(alpha_deg)
     sim.set_speed(speed_mps)
@@ -254,7 +265,7 @@ def main() -> int:
             rest = rig["block_ms"] - rig["march_ms"] - rig["turbulence_ms"]
             print(f"  {model}, rig alone, per {1e3 * block_s:g} ms block (timed in the same blocks): march "
                   f"{rig['march_ms']:.2f} ms (of which the gust's wash about {1 - cg_w / core_w:.0%}: the two cores' "
-                  f"ratio), turbulence generation {rig['turbulence_ms']:.2f}, the rest of the rig (resampling, "
+                  f"ratio), turbulence (pages ahead on a second thread) {rig['turbulence_ms']:.2f}, the rest of the rig (resampling, "
                   f"instruments, protection, bookkeeping) {rest:.2f} = {rig['block_ms']:.2f} ms")
     return 0
 
