@@ -1,6 +1,7 @@
 """Frozen gust field: spectra (theory and generated), variance, seeding, convection, speed changes."""
 
 import math
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -248,6 +249,31 @@ def test_buffered_stream_is_the_concatenating_one_bit_for_bit(page, prefetch):
         assert 0 < stream.pages_taken_ahead
     else:
         assert stream.pages_taken_ahead == 0
+
+
+@pytest.mark.parametrize("page", [64, 4096])
+def test_a_page_ahead_cancelled_with_its_executor_costs_nothing(page):
+    # the node shuts its executor down with cancel_futures: a page still queued then never runs (and draws
+    # no noise); the stream goes on computing in place, and the field is the same
+    cfg = TurbulenceConfig()
+    fields = [FrozenGustField(cfg, 3, D, 0.75 * D, 0.0, 0.381, 0.5 * D, 0.0, 0.381, page_samples=page) for _ in range(2)]
+    ref, stream = (f._streams["vertical"] for f in fields)
+    blocker = ThreadPoolExecutor(max_workers=1)
+    gate = threading.Event()
+    blocker.submit(gate.wait)  # the executor's one worker is busy: the page ahead waits in its queue
+    fields[1].prefetch_with(blocker)
+    values, start = stream.window(0, 10)
+    first = values[:, -start : 11 - start].copy()
+    assert stream._ahead is not None and not stream._ahead.done()
+    blocker.shutdown(wait=False, cancel_futures=True)
+    gate.set()
+    fields[1].prefetch_with(None)
+    hi = 3 * stream._page
+    values, start = stream.window(0, hi)
+    ref_values, ref_start = ref.window(0, hi)
+    assert np.array_equal(first, ref_values[:, -ref_start : 11 - ref_start])
+    assert np.array_equal(values[:, -start : hi + 1 - start], ref_values[:, -ref_start : hi + 1 - ref_start])
+    assert stream.pages_taken_ahead == 0
 
 
 def _read_like_a_tunnel(stream, ref, page: int) -> None:

@@ -175,7 +175,7 @@ class GustStream:
         """The page computed ahead if it is the one starting at ``s0`` from the noise held now; else None (its
         noise draws are queued, to be drawn in their turn)."""
         future, self._ahead = self._ahead, None
-        if future is None:
+        if future is None or future.cancelled():  # a cancelled page never ran: it drew nothing
             return None
         ahead = future.result()
         self._pending_draws.extend(ahead.draws)
