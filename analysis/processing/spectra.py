@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import fft as sp_fft
-from scipy import signal as sp_signal
 
 from analysis.inputs.recording import AnalysisInputError
 
@@ -177,6 +176,8 @@ def welch_psd(
                 f"(needs {nperseg / sample_rate_hz:.3g} s)"
             )
     noverlap = int(overlap * nperseg)
+    from scipy import signal as sp_signal  # here: scipy.signal costs 0.7 s to import, and calibrate never needs it
+
     freqs, psd = sp_signal.welch(
         x, fs=sample_rate_hz, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant",
         scaling="density", return_onesided=True,
