@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import textwrap
@@ -125,9 +126,10 @@ def describe(name: str, s: dict, settle_s: float) -> None:
 def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float, gust: bool = False) -> tuple[float, float]:
     """Real-time factors (wall, thread CPU) of the aeroelastic core alone: nonlinear march at one speed.
 
-    ``gust=False``: still air, the issue's yardstick (``tunnel-sim lco``). ``gust=True``: the same march fed
-    the wash rows the node flies (the rig's own turbulence at that speed, generated before the clock
-    starts), so the ratio to it charges the rig only for what is not the aeroelastic march.
+    ``gust=False``: still air, the issue's yardstick (``tunnel-sim lco``), one march. ``gust=True``: the same
+    march fed the wash rows the node flies (the rig's own turbulence at that speed, generated before the
+    clock starts), in the node's chunks of one DAQ block's steps with the input carried across them as the
+    stepper does, so the ratio to it charges the rig only for what is not the aeroelastic march.
     """
     from tunnel_sim.aeroelastic import MarchState, march
     from tunnel_sim.aeroelastic.stepper import AeroelasticStepper
@@ -147,8 +149,17 @@ def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float
         gu = scale * rig.gust_probe.normalised_block("streamwise", n) if turb.streamwise else None
         w = AeroelasticStepper(m, setup.cfg.tunnel.speed_min_running_mps, 0.02).external_input(system, alpha, n, gw, gu)
     march(system, x0, 10, w[:10] if w.shape[0] > 1 else w)  # compile / warm up
+    daq = setup.cfg.instruments.daq
+    chunk = int(math.ceil(daq.block_samples / daq.sample_rate_hz / system.dt_s - 1e-9))
     t0, c0 = time.perf_counter(), time.thread_time()
-    march(system, x0, n, w)
+    if gust:
+        state, w_prev = x0, w[0]
+        for k0 in range(0, n, chunk):
+            rows = w[k0 : k0 + chunk]
+            state = march(system, state, rows.shape[0], rows, w_ext_prev=w_prev).state
+            w_prev = rows[-1]
+    else:
+        march(system, x0, n, w)
     sim = n * system.dt_s
     return sim / (time.perf_counter() - t0), sim / (time.thread_time() - c0)
 
@@ -242,6 +253,13 @@ def main() -> int:
     p.add_argument("--repeats", type=int, default=1, help="fast measurements per model, interleaved (default 1); "
                    "with more, the medians are printed too")
     a = p.parse_args()
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1, user_api="blas"):  # as ``tunnel-sim`` runs the node (tunnel_sim.cli.main)
+        return _run(a)
+
+
+def _run(a: argparse.Namespace) -> int:
     from tunnel_sim.aeroelastic.build import build_setup
     from tunnel_sim.config import SimConfig
 
@@ -274,7 +292,7 @@ def main() -> int:
                   f"{r['node_cpu'] / r['core_cpu']:17.2f} | {r['publish_ms']:15.2f}")
         print("node: the dwell (fan settled), gust on, through Zenoh to a subscriber in another process; core: the same "
               "model marched alone in still air (the issue's yardstick); core+gust: that march fed the node's own gust "
-              "wash (the aerodynamic cost of the turbulence, not the rig's); rig alone: RigSimulation.step_block "
+              "wash in the node's chunks (the aerodynamic cost of the turbulence, not the rig's); rig alone: RigSimulation.step_block "
               "without Zenoh over the same dwell. Cores: mean of a run before and after the node's. CPU: simulated "
               "s per CPU s of the stepping thread. publish+loop: the node's wall per dwell block beyond its step "
               "(building, encoding and putting the messages, the command poll). Targets: node/core >= 0.8 (full); "

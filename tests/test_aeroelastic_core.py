@@ -80,6 +80,41 @@ def test_linear_march_equals_powers_of_the_transition_matrix(previous_input):
     np.testing.assert_allclose(np.concatenate([res.state.s, res.state.q, res.state.v]), x, rtol=1e-9, atol=1e-14)
 
 
+@pytest.mark.parametrize("previous_input", [False, True])
+@pytest.mark.parametrize("nonlinear", [False, True])
+@pytest.mark.parametrize("long_march", [False, True])
+def test_a_varying_input_marched_at_once_equals_it_step_by_step(previous_input, nonlinear, long_march, monkeypatch):
+    """The input terms of a march are computed for all its steps at once (one product per matrix); fed one
+    step at a time (a constant input per call, its terms from the step loop's own sums) the same input
+    must give the same history to rounding, with the ``w^t`` term of a ROM carried across calls. A march
+    longer than the limit of those products (here lowered to 10 steps) computes its terms step by step
+    inside the kernel: the same history too."""
+    import tunnel_sim.aeroelastic.marching as marching
+
+    if long_march:
+        monkeypatch.setattr(marching, "INPUT_TERMS_MAX_STEPS", 10)
+    model = _toy_model(cubic_scale=1e7, previous_input=previous_input)
+    system = model.at_speed(30.0)
+    rng = np.random.default_rng(7)
+    n_steps = 60
+    w_rows = 0.05 * rng.standard_normal((n_steps, 4)) + system.w_ext(np.radians(2.0))
+    w_start = 0.05 * rng.standard_normal(4)
+    x0 = MarchState(rng.standard_normal(6) * 1e-3, rng.standard_normal(3) * 1e-3, rng.standard_normal(3) * 1e-2)
+    at_once = march(system, x0, n_steps, w_rows, nonlinear=nonlinear, w_ext_prev=w_start)
+    state, w_prev, q_steps = x0, w_start, []
+    for k in range(n_steps):
+        one = march(system, state, 1, w_rows[k], nonlinear=nonlinear, w_ext_prev=w_prev)
+        state, w_prev = one.state, w_rows[k]
+        q_steps.append(one.q[0])
+    scale = np.abs(at_once.q).max()
+    assert scale > 0.0
+    np.testing.assert_allclose(at_once.q, np.array(q_steps), rtol=0, atol=1e-11 * scale)
+    np.testing.assert_allclose(at_once.state.s, state.s, rtol=0, atol=1e-11 * np.abs(state.s).max())
+    if previous_input:  # the w^t term matters: without it the history differs far beyond rounding
+        other = march(system, x0, n_steps, w_rows, nonlinear=nonlinear, w_ext_prev=w_rows[0])
+        assert np.abs(other.q - at_once.q).max() > 1e-6 * scale
+
+
 def test_tangent_matches_finite_differences():
     st = _toy_model().structure
     q = np.array([1e-3, -2e-3, 5e-4])

@@ -124,7 +124,9 @@ def _input(b_rows: NDArray[np.int64], b1: Array, b0: Array, dq1: Array, dq0: Arr
            has_prev: bool, bw: Array, dw: Array) -> None:
     """Input terms of a step: ``bw[b_rows] = b1 w1 (+ b0 w0)``, ``dw = dq1 w1 (+ dq0 w0)``, in place.
 
-    Only the driven rows of the aerodynamic state are computed (the others stay zero), without temporaries.
+    Used for a constant input (once per march) and in a march too long for its terms to be computed at once
+    (:func:`tunnel_sim.aeroelastic.march_arguments.input_terms`), step by step. Only the driven rows of the
+    aerodynamic state are computed (the others stay zero), without temporaries.
     """
     if not has_prev:  # the lattice: its 120 x 120 rows four at a time (the same sums, fewer passes)
         _dense_rows_times(b_rows, b1, w1, bw)
@@ -148,6 +150,44 @@ def _input(b_rows: NDArray[np.int64], b1: Array, b0: Array, dq1: Array, dq0: Arr
                 acc0 += dq0[i, j] * w0[j]
             acc += acc0
         dw[i] = acc
+
+
+@numba.njit(cache=True)
+def _take_input(b_rows: NDArray[np.int64], has_prev: bool, input_rows: Array, k: int, bw: Array, dw: Array) -> None:
+    """Step ``k``'s input terms from the input rows of the whole march, in place (the layout of
+    :func:`tunnel_sim.aeroelastic.march_arguments.input_terms`)."""
+    nr = b_rows.shape[0]
+    n = dw.shape[0]
+    now = input_rows[k + 1]
+    for r in range(nr):
+        bw[b_rows[r]] = now[r]
+    for i in range(n):
+        dw[i] = now[nr + i]
+    if has_prev:
+        before = input_rows[k]
+        for r in range(nr):
+            bw[b_rows[r]] += before[nr + n + r]
+        for i in range(n):
+            dw[i] += before[2 * nr + n + i]
+
+
+@numba.njit(cache=True)
+def _step_input(b_rows: NDArray[np.int64], b1: Array, b0: Array, dq1: Array, dq0: Array, has_prev: bool,
+                w_ext: Array, w_ext_prev: Array, constant: bool, input_rows: Array, k: int, bw: Array,
+                dw: Array) -> None:
+    """Step ``k``'s input terms, in place: from the input rows of the whole march when it has them
+    (:func:`~tunnel_sim.aeroelastic.march_arguments.input_terms`), else from step k's wash rows here (a
+    constant input: row 0 with the initial input, once; a long march: step by step, bounded memory).
+
+    The arrays come one by one, not in their named tuples: a tuple of the system's 20-odd arrays passed at
+    every step costs more than the product it replaces.
+    """
+    if input_rows.shape[0]:
+        _take_input(b_rows, has_prev, input_rows, k, bw, dw)
+    elif constant or w_ext.shape[0] > k:
+        w1 = w_ext[0] if constant else w_ext[k]
+        w0 = w_ext_prev if k == 0 else w_ext[k - 1]
+        _input(b_rows, b1, b0, dq1, dq0, w1, w0, has_prev, bw, dw)
 
 
 @numba.njit(cache=True)
@@ -335,11 +375,11 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
     Returns the number of steps done (< n_steps if Newton failed or the state went non-finite); ``out.s``
     is the aerodynamic state after them.
     """
-    prop, cq, dq1, dq0, b_rows, b1, b0, qv_rows, b_qv, b0_qv, has_prev, jac_lin, mqv, cubic, dt = mats
+    prop, cq, dq1, dq0, b_rows, b1, b0, qv_rows, b_qv, b0_qv, has_prev, jac_lin, mqv, cubic, dt, _ = mats
     a_dense_rows, a_dense, a_sparse_rows, a_data, a_indices, a_indptr = prop
     gp, pair_i, pair_j = cubic
     nonlinear, tol, max_iter = newton
-    w_ext, w_ext_prev, constant = drive
+    w_ext, w_ext_prev, constant, input_rows = drive
     q_out, v_out, it_out, s_out = out
     n_steps = q_out.shape[0]
     n = q.shape[0]
@@ -374,7 +414,7 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
         _matvec(h, q, f0)
     bw = np.zeros(ns)
     dw = np.empty(n)
-    _input(b_rows, b1, b0, dq1, dq0, w_ext[0], w_ext_prev, has_prev, bw, dw)
+    _step_input(b_rows, b1, b0, dq1, dq0, has_prev, w_ext, w_ext_prev, constant, input_rows, 0, bw, dw)
     if lev_on:
         vortex_lift_eval(lev, q, 0, fv0, tv, False)
     iterate = nonlinear or lev_on
@@ -382,7 +422,7 @@ def march_kernel(mats: MarchMatrices, newton: NewtonSettings, s: Array, q: Array
     for k in range(n_steps):
         row_end = 1 if constant else k + 1  # the vortex lift's wash row at the step's end (row 0: the start)
         if not constant and k > 0:
-            _input(b_rows, b1, b0, dq1, dq0, w_ext[k], w_ext[k - 1], has_prev, bw, dw)
+            _step_input(b_rows, b1, b0, dq1, dq0, has_prev, w_ext, w_ext_prev, constant, input_rows, k, bw, dw)
         # the structure's equation: J q1 + f(q1)/2 = [mq, mv] [q, v] + cq s + dw - f(q)/2
         _join(q, v, qv0)
         _matvec(mqv, qv0, rhs)

@@ -25,6 +25,8 @@ __all__ = [
     "MarchMatrices",
     "NewtonSettings",
     "MarchDrive",
+    "input_terms",
+    "INPUT_TERMS_MAX_STEPS",
     "MarchHistory",
 ]
 
@@ -139,6 +141,9 @@ class MarchMatrices(NamedTuple):
         The cubic tensor (zeros for a linear structure).
     dt : float
         Time step, s.
+    input_t : ndarray, shape (np, c)
+        The input matrices side by side, transposed, for :func:`input_terms`: ``[b1.T | dq1.T]`` (c = r + n),
+        and ``[b1.T | dq1.T | b0.T | dq0.T]`` (c = 2 (r + n)) with ``has_prev``.
     """
 
     propagator: SplitPropagator
@@ -156,6 +161,7 @@ class MarchMatrices(NamedTuple):
     mqv: Array
     cubic: PackedCubic
     dt: float
+    input_t: Array
 
 
 class NewtonSettings(NamedTuple):
@@ -186,11 +192,59 @@ class MarchDrive(NamedTuple):
         The input at the initial time.
     constant : bool
         ``w_ext`` has one row, used at every step.
+    input_rows : ndarray, shape (n_steps + 1, c), or (0, c)
+        The input matrices applied to the initial input (row 0) and to each step's (row k + 1),
+        :func:`input_terms`; no rows: the kernel computes the terms from ``w_ext`` itself (a constant
+        input once, a march longer than :data:`INPUT_TERMS_MAX_STEPS` step by step).
     """
 
     w_ext: Array
     w_ext_prev: Array
     constant: bool
+    input_rows: Array
+
+
+#: Longest march (steps) whose input terms are computed at once (:func:`input_terms`): the node's chunks
+#: (at most 4096 steps) are; a longer march computes them step by step, so its memory stays that of its wash.
+INPUT_TERMS_MAX_STEPS = 4096
+
+
+def input_terms(mats: MarchMatrices, w_ext: Array, w_ext_prev: Array) -> Array:
+    """The input matrices applied to every step's input of a march at once: one matrix product.
+
+    Parameters
+    ----------
+    mats : MarchMatrices
+        The system's packed arrays (``input_t``: ``[b1.T | dq1.T (| b0.T | dq0.T)]``).
+    w_ext : ndarray, shape (n_steps, np)
+        The external normal velocity over U at the collocation points, one row per step (its end).
+    w_ext_prev : ndarray, shape (np,)
+        The input at the initial time (the ``w^t`` of step 0).
+
+    Returns
+    -------
+    ndarray, shape (n_steps + 1, c)
+        Row 0: ``w_ext_prev @ input_t``; row k + 1: ``w_ext[k] @ input_t``. Step k's terms are then
+        ``B1 w_k + B0 w_{k-1}`` = columns ``[0, r)`` of row k + 1 plus columns ``[r + n, 2 r + n)`` of row k,
+        and ``dq1 w_k + dq0 w_{k-1}`` = columns ``[r, r + n)`` of row k + 1 plus ``[2 r + n, 2 (r + n))`` of
+        row k (the ``w_{k-1}`` parts only with ``has_prev``).
+
+    Notes
+    -----
+    The input does not depend on the state, so the terms of a whole march (the node's 100 ms block: 205
+    steps) are known before it starts. One product over all the steps lets BLAS reuse each matrix row across
+    steps, where the step loop read all of ``B1`` (the lattice's 120 x 120) once per step. Measured per block
+    of 205 steps (one BLAS thread, as ``tunnel-sim`` runs): the full lattice's kernel 3.0-3.1 -> 2.7 ms plus
+    this product; the ROM's 0.66 -> 0.51 ms plus it. The sums are the same ones in another order, so the
+    march agrees with the step loop's terms to rounding, not bit for bit; a given input still gives the same
+    bits every time. The rows take ``c / np`` of the wash's own memory again (1.08 on the lattice, 0.28 on
+    the ROM): the march uses them up to :data:`INPUT_TERMS_MAX_STEPS` steps.
+    """
+    w1 = np.ascontiguousarray(w_ext, dtype=np.float64)
+    rows = np.empty((w1.shape[0] + 1, mats.input_t.shape[1]))
+    np.matmul(w1, mats.input_t, out=rows[1:])
+    rows[0] = np.asarray(w_ext_prev, dtype=np.float64) @ mats.input_t
+    return rows
 
 
 class MarchHistory(NamedTuple):

@@ -20,7 +20,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tunnel_sim.aeroelastic.kernels import march_kernel
-from tunnel_sim.aeroelastic.march_arguments import MarchDrive, MarchHistory, NewtonSettings
+from tunnel_sim.aeroelastic.march_arguments import (
+    INPUT_TERMS_MAX_STEPS,
+    MarchDrive,
+    MarchHistory,
+    NewtonSettings,
+    input_terms,
+)
 from tunnel_sim.aeroelastic.system import AeroelasticSystem
 from tunnel_sim.aeroelastic.vortex_lift_kernel import no_vortex_lift, pack_vortex_lift
 from tunnel_sim.arrays import Array
@@ -151,13 +157,18 @@ def march(
     c = np.ascontiguousarray
     lev = (pack_vortex_lift(options.march_terms, system.dynamic_factor, w, w_prev)
            if options is not None and options.leading_edge_vortex else no_vortex_lift())
+    mats = system.march_matrices
+    if constant or n_steps > INPUT_TERMS_MAX_STEPS:  # the kernel computes the terms from w itself
+        input_rows = np.empty((0, mats.input_t.shape[1]))
+    else:
+        input_rows = input_terms(mats, w, w_prev)
     done = march_kernel(
-        system.march_matrices,
+        mats,
         NewtonSettings(bool(nonlinear), float(tol), int(max_iter)),
         c(state.s, dtype=np.float64),
         c(state.q, dtype=np.float64),
         c(state.v, dtype=np.float64),
-        MarchDrive(w, w_prev, constant),
+        MarchDrive(w, w_prev, constant, input_rows),
         lev,
         out,
     )

@@ -288,6 +288,7 @@ class AeroelasticSystem:
             mqv=c(np.hstack([self.mq, self.mv])),
             cubic=model.packed_cubic,
             dt=self.dt_s,
+            input_t=c(np.hstack([b1.T, self.dq1.T] + ([b0.T, self.dq0.T] if model.has_previous_input else []))),
         )
 
     def w_ext(self, alpha0_rad: float, gust_w_mps: Array | None = None) -> Array:
