@@ -290,13 +290,13 @@ def _run(a: argparse.Namespace) -> int:
             print(f"{r['model']:>6} {r['node']:9.1f} {r['core']:9.1f} {r['node'] / r['core']:10.2f} | {r['core_gust']:9.1f} "
                   f"{r['node'] / r['core_gust']:14.2f} | {r['rig']['rtf']:9.1f} {r['node'] / r['rig']['rtf']:9.2f} | "
                   f"{r['node_cpu'] / r['core_cpu']:17.2f} | {r['publish_ms']:15.2f}")
-        print("node: the dwell (fan settled), gust on, through Zenoh to a subscriber in another process; core: the same "
-              "model marched alone in still air (the issue's yardstick); core+gust: that march fed the node's own gust "
-              "wash in the node's chunks (the aerodynamic cost of the turbulence, not the rig's); rig alone: RigSimulation.step_block "
-              "without Zenoh over the same dwell. Cores: mean of a run before and after the node's. CPU: simulated "
-              "s per CPU s of the stepping thread. publish+loop: the node's wall per dwell block beyond its step "
-              "(building, encoding and putting the messages, the command poll). Targets: node/core >= 0.8 (full); "
-              "node RTF >= 150 (rom)")
+        print("node: the dwell (fan settled), gust on, through Zenoh to a subscriber in another process; core: the same"
+              " model marched alone in still air (the issue's yardstick); core+gust: that march fed the node's own gust"
+              " wash in the node's chunks (the aerodynamic cost of the turbulence, not the rig's); rig alone: "
+              "RigSimulation.step_block without Zenoh over the same dwell. Cores: mean of a run before and after the "
+              "node's. CPU: simulated s per CPU s of the stepping thread. publish+loop: the node's wall per dwell block"
+              " beyond its step (building, encoding and putting the messages, the command poll). Targets: node/core >= "
+              "0.8 (full); node RTF >= 150 (rom)")
         if a.repeats > 1:
             for model in dict.fromkeys(r["model"] for r in rows):
                 mine = [r for r in rows if r["model"] == model]

@@ -84,7 +84,7 @@ def test_linear_march_equals_powers_of_the_transition_matrix(previous_input):
 @pytest.mark.parametrize("nonlinear", [False, True])
 @pytest.mark.parametrize("long_march", [False, True])
 def test_a_varying_input_marched_at_once_equals_it_step_by_step(previous_input, nonlinear, long_march, monkeypatch):
-    """The input terms of a march are computed for all its steps at once (one product per matrix); fed one
+    """The input terms of a march are computed for all its steps at once (one matrix product); fed one
     step at a time (a constant input per call, its terms from the step loop's own sums) the same input
     must give the same history to rounding, with the ``w^t`` term of a ROM carried across calls. A march
     longer than the limit of those products (here lowered to 10 steps) computes its terms step by step

@@ -179,8 +179,7 @@ def _step_input(b_rows: NDArray[np.int64], b1: Array, b0: Array, dq1: Array, dq0
     (:func:`~tunnel_sim.aeroelastic.march_arguments.input_terms`), else from step k's wash rows here (a
     constant input: row 0 with the initial input, once; a long march: step by step, bounded memory).
 
-    The arrays come one by one, not in their named tuples: a tuple of the system's 20-odd arrays passed at
-    every step costs more than the product it replaces.
+    The arrays come one by one, as the kernel's other per-step helpers take them (not the named tuples).
     """
     if input_rows.shape[0]:
         _take_input(b_rows, has_prev, input_rows, k, bw, dw)

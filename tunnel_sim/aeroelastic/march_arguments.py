@@ -231,14 +231,14 @@ def input_terms(mats: MarchMatrices, w_ext: Array, w_ext_prev: Array) -> Array:
 
     Notes
     -----
-    The input does not depend on the state, so the terms of a whole march (the node's 100 ms block: 205
-    steps) are known before it starts. One product over all the steps lets BLAS reuse each matrix row across
-    steps, where the step loop read all of ``B1`` (the lattice's 120 x 120) once per step. Measured per block
-    of 205 steps (one BLAS thread, as ``tunnel-sim`` runs): the full lattice's kernel 3.0-3.1 -> 2.7 ms plus
-    this product; the ROM's 0.66 -> 0.51 ms plus it. The sums are the same ones in another order, so the
-    march agrees with the step loop's terms to rounding, not bit for bit; a given input still gives the same
-    bits every time. The rows take ``c / np`` of the wash's own memory again (1.08 on the lattice, 0.28 on
-    the ROM): the march uses them up to :data:`INPUT_TERMS_MAX_STEPS` steps.
+    The input does not depend on the state, so the terms of a whole march (the node's 100 ms block: 205 steps) are
+    known before it starts. One product over all the steps lets BLAS reuse each matrix row across steps, where the
+    step loop read all of ``B1`` (the lattice's 120 x 120) once per step. Measured per block of 205 steps (one BLAS
+    thread, as ``tunnel-sim`` runs): the full lattice's kernel 3.0-3.1 -> 2.6-2.7 ms plus this product (0.13 ms);
+    the ROM's 0.65-0.71 -> 0.51-0.59 ms plus it (0.03 ms). The sums are the same ones in another order, so the march
+    agrees with the step loop's terms to rounding, not bit for bit; a given input still gives the same bits every
+    time. The rows take ``c / np`` of the wash's own memory again (1.08 on the lattice, 0.28 on the ROM): the march
+    uses them up to :data:`INPUT_TERMS_MAX_STEPS` steps.
     """
     w1 = np.ascontiguousarray(w_ext, dtype=np.float64)
     rows = np.empty((w1.shape[0] + 1, mats.input_t.shape[1]))
