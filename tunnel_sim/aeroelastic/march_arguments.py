@@ -224,7 +224,8 @@ def input_terms(mats: MarchMatrices, w_ext: Array, w_ext_prev: Array) -> Array:
     Returns
     -------
     ndarray, shape (n_steps + 1, c)
-        Row 0: ``w_ext_prev @ input_t``; row k + 1: ``w_ext[k] @ input_t``. Step k's terms are then
+        Row 0: ``w_ext_prev @ input_t`` (zeros without ``has_prev``: not read); row k + 1: ``w_ext[k] @ input_t``.
+        Step k's terms are then
         ``B1 w_k + B0 w_{k-1}`` = columns ``[0, r)`` of row k + 1 plus columns ``[r + n, 2 r + n)`` of row k,
         and ``dq1 w_k + dq0 w_{k-1}`` = columns ``[r, r + n)`` of row k + 1 plus ``[2 r + n, 2 (r + n))`` of
         row k (the ``w_{k-1}`` parts only with ``has_prev``).
@@ -243,7 +244,10 @@ def input_terms(mats: MarchMatrices, w_ext: Array, w_ext_prev: Array) -> Array:
     w1 = np.ascontiguousarray(w_ext, dtype=np.float64)
     rows = np.empty((w1.shape[0] + 1, mats.input_t.shape[1]))
     np.matmul(w1, mats.input_t, out=rows[1:])
-    rows[0] = np.asarray(w_ext_prev, dtype=np.float64) @ mats.input_t
+    if mats.has_prev:  # only the w^t part of step 0 reads row 0
+        rows[0] = np.asarray(w_ext_prev, dtype=np.float64) @ mats.input_t
+    else:
+        rows[0] = 0.0
     return rows
 
 
