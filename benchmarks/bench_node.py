@@ -145,8 +145,8 @@ def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float
         rig = RigSimulation(setup, seed=1, aero_model=model)
         turb = setup.cfg.tunnel.turbulence
         scale = turb.intensity * speed_mps
-        gw = scale * rig.gust_probe.normalised_block("vertical", n) if turb.vertical else None
-        gu = scale * rig.gust_probe.normalised_block("streamwise", n) if turb.streamwise else None
+        gw = rig.gust_probe.normalised_block("vertical", n, scale) if turb.vertical else None
+        gu = rig.gust_probe.normalised_block("streamwise", n, scale) if turb.streamwise else None
         w = AeroelasticStepper(m, setup.cfg.tunnel.speed_min_running_mps, 0.02).external_input(system, alpha, n, gw, gu)
     march(system, x0, 10, w[:10] if w.shape[0] > 1 else w)  # compile / warm up
     daq = setup.cfg.instruments.daq

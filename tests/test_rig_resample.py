@@ -98,6 +98,11 @@ def test_bad_input():
         res.push([0.05], np.zeros((1, 2)), np.zeros((1, 2)))
     with pytest.raises(ValueError, match="finite"):
         res.push([0.2], [[np.nan, 0.0]], np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="increasing"):  # a repeated time inside one push
+        res.push([0.2, 0.3, 0.3], np.zeros((3, 2)), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="increasing"):
+        DaqResampler(FS, 0.0, 1).push([0.0, 0.2, 0.1], np.zeros((3, 1)), np.zeros((3, 1)))
+    res.push([0.2, 0.3, 0.4], np.zeros((3, 2)), np.zeros((3, 2)))  # the refused pushes left no trace
 
 
 def test_hermite_reproduces_end_values_and_slopes():

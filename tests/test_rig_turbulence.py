@@ -413,3 +413,7 @@ def test_block_of_future_steps_equals_stepping(spanwise):
     for i in range(300):
         assert np.array_equal(block[i], b.normalised("vertical", probe_b))
         b.advance()
+    scale = 0.04 * 52.2  # the node's intensity * U: scaled in the gather, the same bits as scaled after it
+    assert np.array_equal(a.probe(coll).normalised_block("vertical", 300, scale), scale * block)
+    assert np.array_equal(a.probe(coll).normalised_block("streamwise", 300, scale),
+                          scale * a.probe(coll).normalised_block("streamwise", 300))

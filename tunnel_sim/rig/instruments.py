@@ -32,9 +32,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import lfilter
-
 from tunnel_sim.config import AccelerometerConfig, DaqConfig, StrainGaugeConfig
+from tunnel_sim.rig.instrument_loops import first_order_filter, quantise, random_walk
 
 __all__ = [
     "highpass_response",
@@ -126,7 +125,7 @@ class HighPassFOH:
 
     def reset(self) -> None:
         """Back to rest: zero state, zero previous input."""
-        self._zi = np.zeros(1)
+        self._z = 0.0
 
     def __call__(self, x: ArrayLike) -> NDArray[np.float64]:
         """Filter the next samples.
@@ -144,7 +143,8 @@ class HighPassFOH:
         x = _as_samples("input", x)
         if x.size == 0:
             return np.empty(0)
-        y, self._zi = lfilter(self._b, self._a, x, zi=self._zi)
+        y = np.empty(x.size)  # lfilter(self._b, self._a, x, zi=[z]), as one compiled pass (the same bits)
+        self._z = first_order_filter(float(self._b[0]), float(self._b[1]), float(self._a[1]), x, self._z, y)
         return y
 
 
@@ -335,8 +335,8 @@ class StrainGauge:
         if c.drift_v_per_s > 0.0 and eps.size:
             steps = c.drift_v_per_s * math.sqrt(1.0 / self.sample_rate_hz) * self._rng_drift.standard_normal(eps.size)
             # Sequential accumulation from the carried value: bitwise the same for any block split.
-            drift = np.cumsum(np.concatenate([[self._drift_v], steps]))[1:]
-            self._drift_v = float(drift[-1])
+            drift = np.empty(eps.size)
+            self._drift_v = random_walk(self._drift_v, steps, drift)
             out = out + drift
         if c.noise_v_rms > 0.0:
             out = out + c.noise_v_rms * self._rng_noise.standard_normal(eps.size)
@@ -391,7 +391,9 @@ def digitise(cfg: DaqConfig, volts: ArrayLike) -> DigitisedBlock:
     q = lsb_v(cfg)
     code_max = 2 ** (cfg.bits - 1) - 1
     code_min = -(2 ** (cfg.bits - 1))
-    raw = np.rint(np.clip(v, -cfg.range_v, cfg.range_v) / q)
-    clipped = (raw > code_max) | (raw < code_min) | (np.abs(v) > cfg.range_v)
-    codes = np.clip(raw, code_min, code_max).astype(np.int64)
-    return DigitisedBlock(volts=codes * q, codes=codes, clipped=clipped)
+    codes = np.empty(v.size, dtype=np.int64)
+    quantised = np.empty(v.size)
+    clipped = np.empty(v.size, dtype=np.bool_)
+    # one compiled pass: rint(clip(v, -range, range) / lsb) saturated to the codes, times the lsb (same bits)
+    quantise(v, float(cfg.range_v), q, code_min, code_max, codes, quantised, clipped)
+    return DigitisedBlock(volts=quantised, codes=codes, clipped=clipped)

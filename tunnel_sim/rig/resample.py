@@ -170,10 +170,10 @@ class DaqResampler:
                 raise ValueError(
                     f"resample: the DAQ starts at {self.start_time_s:g} s, before the first state at {t[0]:g} s"
                 )
-            if k > 1 and not (np.diff(t) > 0.0).all():
+            if not _strictly_increasing(t):
                 raise ValueError("resample: state times must be strictly increasing")
         else:
-            if t[0] <= last[0] or (k > 1 and not (np.diff(t) > 0.0).all()):
+            if t[0] <= last[0] or not _strictly_increasing(t):
                 raise ValueError("resample: state times must be strictly increasing (and after the last state pushed)")
         t_end = float(t[-1])
         j_end = self._index_after(t_end)
@@ -203,6 +203,15 @@ class DaqResampler:
         qdj = np.empty((tj.size, n))
         _hermite_into(tj, t_all, q_all, qd_all, qj, qdj)
         return ResampledBlock(first, tj, qj, qdj)
+
+
+@numba.njit(cache=True)
+def _strictly_increasing(t: NDArray[np.float64]) -> bool:
+    """``(np.diff(t) > 0).all()`` in one pass (True for fewer than two times)."""
+    for i in range(1, t.shape[0]):
+        if not t[i] > t[i - 1]:
+            return False
+    return True
 
 
 @numba.njit(cache=True)

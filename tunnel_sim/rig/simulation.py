@@ -229,8 +229,8 @@ class RigSimulation(RigControl):
             if gust_on and u_model >= self.stepper.min_speed_mps:
                 self.gust.advance(1)
                 scale = turb.intensity * self.stepper.quantised_speed(u_model)
-                gw = scale * self.gust_probe.normalised_block("vertical", n) if turb.vertical else None
-                gu = scale * self.gust_probe.normalised_block("streamwise", n) if turb.streamwise else None
+                gw = self.gust_probe.normalised_block("vertical", n, scale) if turb.vertical else None
+                gu = self.gust_probe.normalised_block("streamwise", n, scale) if turb.streamwise else None
                 self.gust.advance(n - 1)
             else:
                 self.gust.advance(n)

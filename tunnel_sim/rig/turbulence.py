@@ -322,18 +322,21 @@ class GustProbe:
         """Number of points p."""
         return int(self._s_base.size)
 
-    def normalised_block(self, component: str, n_steps: int) -> NDArray[np.float64]:
+    def normalised_block(self, component: str, n_steps: int, scale: float = 1.0) -> NDArray[np.float64]:
         """Unit-variance field at the probe's points for the next ``n_steps`` steps, without advancing.
 
         Row ``i`` is what :meth:`FrozenGustField.normalised` returns after ``i`` more calls of
         ``advance()`` (bit for bit). The normalised field does not depend on the speed, so the node can
-        fetch a block once and scale each row by ``intensity * U`` of its step.
+        fetch a block once and scale it by ``intensity * U`` of its steps.
 
         Parameters
         ----------
         component : {"vertical", "streamwise"}
         n_steps : int
             Number of steps (rows), >= 0.
+        scale : float
+            Every value is multiplied by it in the same pass (the node's ``intensity * U``, m/s, gives the
+            gust in m/s): the same bits as ``scale * normalised_block(component, n_steps)``.
 
         Returns
         -------
@@ -345,7 +348,7 @@ class GustProbe:
             raise ValueError(f"turbulence: n_steps must be a non-negative integer, got {n_steps!r}")
         stream = self.field._streams.get(component)
         if stream is None or self._s_base.size == 0 or n_steps == 0:
-            return np.zeros((int(n_steps), self._s_base.size))
+            return float(scale) * np.zeros((int(n_steps), self._s_base.size))
         step = self.field._step
         values, start = stream.window(step + self._lo, step + int(n_steps) - 1 + self._hi)
         width = values.shape[1]
@@ -354,7 +357,7 @@ class GustProbe:
         # the same operations per element as _normalised's array expressions (compiled without fast-math,
         # so bit for bit the same values), without the (n_steps, p) index and temporary arrays
         _gather_rows(values.reshape(-1), self._k0 * width + c0, self._k1 * width + c0, self._s_frac, self._k_frac,
-                     self._x_cols, self._y_cols, out)
+                     self._x_cols, self._y_cols, float(scale), out)
         return out
 
     def _normalised(self, component: str, ahead: NDArray[np.int64] | int = 0) -> NDArray[np.float64]:
@@ -388,8 +391,9 @@ class GustProbe:
 @numba.njit(cache=True)
 def _gather_rows(flat: NDArray[np.float64], i0: NDArray[np.int64], i1: NDArray[np.int64], s_frac: NDArray[np.float64],
                  k_frac: NDArray[np.float64], x_cols: NDArray[np.int64], y_cols: NDArray[np.int64],
-                 out: NDArray[np.float64]) -> None:
-    """Rows r of a probe's block: ``flat[i0 + r]``, interpolated in x on ``x_cols`` and in y on ``y_cols``."""
+                 scale: float, out: NDArray[np.float64]) -> None:
+    """Rows r of a probe's block: ``flat[i0 + r]``, interpolated in x on ``x_cols`` and in y on ``y_cols``,
+    times ``scale``."""
     for r in range(out.shape[0]):
         for j in range(i0.shape[0]):
             out[r, j] = flat[i0[j] + r]
@@ -401,3 +405,6 @@ def _gather_rows(flat: NDArray[np.float64], i0: NDArray[np.int64], i1: NDArray[n
             b = b + s_frac[c] * (flat[i1[c] + r + 1] - b)
             a = out[r, c]
             out[r, c] = a + k_frac[c] * (b - a)
+        if scale != 1.0:
+            for j in range(i0.shape[0]):
+                out[r, j] = scale * out[r, j]
