@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
 from tunnel_sim.config import AccelerometerConfig, DaqConfig, StrainGaugeConfig
 from tunnel_sim.rig.instrument_loops import first_order_filter, quantise, random_walk
 
