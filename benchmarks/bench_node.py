@@ -303,7 +303,9 @@ def _run(a: argparse.Namespace) -> int:
                 med = lambda f: float(np.median([f(r) for r in mine]))  # noqa: E731
                 print(f"  {model}, median of {len(mine)} repeats: node RTF {med(lambda r: r['node']):.1f}, node/core "
                       f"{med(lambda r: r['node'] / r['core']):.2f}, node/core+gust {med(lambda r: r['node'] / r['core_gust']):.2f}, "
-                      f"node/rig {med(lambda r: r['node'] / r['rig']['rtf']):.2f}")
+                      f"node/rig {med(lambda r: r['node'] / r['rig']['rtf']):.2f}; ceiling core+gust/core "
+                      f"{med(lambda r: r['core_gust'] / r['core']):.2f} (node/core with a rig and publishing that cost "
+                      "nothing)")
         for r in rows[:len(rows) // a.repeats]:
             rig = r["rig"]
             rest = rig["block_ms"] - rig["march_ms"] - rig["turbulence_ms"]
