@@ -122,6 +122,7 @@ class HighPassFOH:
             # Y = V - X, X = (c + (1 - a - c) z^-1) / (1 - a z^-1) V
             self._b = np.array([1.0 - c, -a - (one_minus_a - c)])
             self._a = np.array([1.0, -a])
+        self._coefficients = (float(self._b[0]), float(self._b[1]), float(self._a[1]))  # b0, b1, a1 for the loop
         self.reset()
 
     def reset(self) -> None:
@@ -145,7 +146,8 @@ class HighPassFOH:
         if x.size == 0:
             return np.empty(0)
         y = np.empty(x.size)  # lfilter(self._b, self._a, x, zi=[z]), as one compiled pass (the same bits)
-        self._z = first_order_filter(float(self._b[0]), float(self._b[1]), float(self._a[1]), x, self._z, y)
+        b0, b1, a1 = self._coefficients
+        self._z = first_order_filter(b0, b1, a1, x, self._z, y)
         return y
 
 
