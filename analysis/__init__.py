@@ -7,7 +7,7 @@ line (:mod:`analysis.cli`, ``analysis calibrate | lco | flutter | report``) is a
 module                          concept
 ==============================  ==========================================================================
 inputs.recording                the input types: Signal, TunnelStateSeries, Event, Recording
-inputs.daq_input                daq.reader runs -> Recording
+inputs.daq_input                daq.recording.reader runs -> Recording
 calibration.factors             accelerometer sensitivity (piston), strain factor (static load), Calibration
 calibration.io                  the calibration file (JSON)
 calibration.records             finding the fixture records in a recording from its events

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from analysis.inputs.recording import AnalysisInputError, Recording
-from daq import strict_json
+from daq.wire import strict_json
 
 __all__ = ["build_parser", "main", "EXIT_STATUS"]
 

@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.geometric_march import GeometricState, march_geometric
-from tunnel_sim.aeroelastic.marching import MarchState, march
-from tunnel_sim.aeroelastic.option_march import frozen_vortex_lift, march_with_force
-from tunnel_sim.aeroelastic.static import static_equilibrium
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.marchers.geometric_march import GeometricState, march_geometric
+from tunnel_sim.aeroelastic.marchers.marching import MarchState, march
+from tunnel_sim.aeroelastic.marchers.option_march import frozen_vortex_lift, march_with_force
+from tunnel_sim.aeroelastic.model.static import static_equilibrium
 from tunnel_sim.config import SimConfig
 
 

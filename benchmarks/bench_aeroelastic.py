@@ -18,8 +18,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from tunnel_sim.aeroelastic import MarchState, find_flutter, march
-from tunnel_sim.aeroelastic.flutter import find_flutter_refined
-from tunnel_sim.aeroelastic.build import build_setup
+from tunnel_sim.aeroelastic.solvers.flutter import find_flutter_refined
+from tunnel_sim.aeroelastic.options.build import build_setup
 
 
 def main() -> None:

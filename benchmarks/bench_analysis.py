@@ -3,7 +3,7 @@
 Builds a synthetic campaign of the default rig (2 kHz accelerometer and strain, 20 Hz tunnel state): five
 angles, 22 speeds from 10 to 52 m/s, dwells long enough to make the asked duration, LCO above a flutter speed,
 a buffeted 27 Hz mode below. It is written as a wire-schema MCAP through the DAQ's offline recorder, then
-timed: loading with :func:`daq.reader.load_recording`, the per-dwell analysis, the flutter analysis (with the
+timed: loading with :func:`daq.recording.reader.load_recording`, the per-dwell analysis, the flutter analysis (with the
 subcritical damping fits) and the report with its figures. Printed as ratios of recorded time to wall time
 (how many times faster than the recording's own duration each step runs).
 
@@ -80,7 +80,7 @@ def main() -> int:
 
     print(f"{len(dwells)} dwells, {len(angles)} angles")
     print(f"{'step':<28} {'wall s':>8} {'recorded / wall':>16}")
-    for name, dt in (("load (daq.reader)", t_load), ("per-dwell analysis", t_dwells),
+    for name, dt in (("load (daq.recording.reader)", t_load), ("per-dwell analysis", t_dwells),
                      ("flutter onset + subcritical", t_flutter), ("report + 8 figures", t_report), ("total", total)):
         print(f"{name:<28} {dt:8.2f} {span_s / dt:16.0f}x")
     for a in angles:

@@ -6,7 +6,7 @@
    seconds recorded per wall second (real-time factor), messages per second, gaps (must be 0).
 2. Writer alone: the recorder's write path (decode, bookkeeping, MCAP chunking, zstd) fed offline.
 3. One hour of the default rig (2 kHz x 2 sensors in 0.1 s blocks, truth at 200 Hz x 10 modes, state at
-   10 Hz), written with the recorder's writer, then loaded with daq.reader: the ratio hour / load time.
+   10 Hz), written with the recorder's writer, then loaded with daq.recording.reader: the ratio hour / load time.
 
 4. The real tunnel node (``tunnel-sim run --fast``) recorded: its real-time factor and the gap count.
 
@@ -25,9 +25,9 @@ from pathlib import Path
 
 import tests.support.fixtures_publisher as fx
 from daq import wire
-from daq.reader import load_recording
-from daq.recorder import Recorder, RecorderOptions
-from daq.session import open_session, zenoh_config
+from daq.recording.reader import load_recording
+from daq.recorder.recorder import Recorder, RecorderOptions
+from daq.wire.session import open_session, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

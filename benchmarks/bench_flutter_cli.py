@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-IMPORTS = ("import tunnel_sim.cli; tunnel_sim.cli.build_parser(); import tunnel_sim.aeroelastic.build, "
-           "tunnel_sim.aeroelastic.theory, tunnel_sim.aeroelastic.flutter, tunnel_sim.rom_cache")
+IMPORTS = ("import tunnel_sim.cli; tunnel_sim.cli.build_parser(); import tunnel_sim.aeroelastic.options.build, "
+           "tunnel_sim.aeroelastic.solvers.theory, tunnel_sim.aeroelastic.solvers.flutter, tunnel_sim.aero.rom_cache")
 
 
 def _timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
@@ -81,9 +81,9 @@ def whole_processes(runs: int, cache_dir: str) -> None:
 def in_process(cache_dir: str) -> None:
     import numpy as np
 
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.flutter import find_flutter
-    from tunnel_sim.rom_cache import RomDiskCache
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.solvers.flutter import find_flutter
+    from tunnel_sim.aero.rom_cache import RomDiskCache
 
     def rom_seconds(source) -> tuple[float, float, object]:
         setup = build_setup(rom_source=source)

@@ -1,7 +1,7 @@
 """Live-monitor benchmark: latency from the node's publication to the monitor's log call, and how far behind
 the monitor falls when the rig publishes faster than real time (prints the numbers and the ratios).
 
-Cases, each a publisher process on loopback connecting to an in-process :class:`daq.monitor.Monitor` (its own
+Cases, each a publisher process on loopback connecting to an in-process :class:`viewer.monitor.live.Monitor` (its own
 Zenoh session, writing an .rrd as ``daq monitor --save`` does):
 
 1. the tunnel node in real time (``tunnel-sim run``, 0.1 s blocks, paced by the wall clock): the issue's
@@ -43,8 +43,8 @@ def run_case(label: str, argv_for, sim_seconds: float, tmp: Path) -> dict:
     """Monitor one publisher run; ``argv_for(endpoint)`` is the publisher's command line."""
     import rerun as rr
 
-    from daq.monitor import Monitor, MonitorOptions, warm_up
-    from daq.session import open_session, zenoh_config
+    from viewer.monitor.live import Monitor, MonitorOptions, warm_up
+    from daq.wire.session import open_session, zenoh_config
 
     warm_up()
     ep = _endpoint()

@@ -36,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 SUBSCRIBER = textwrap.dedent("""
     import json, sys, time, zenoh
     from daq import wire
-    from daq.session import open_session, zenoh_config
+    from daq.wire.session import open_session, zenoh_config
     ep, rig = sys.argv[1], sys.argv[2]
     s = open_session(zenoh_config(connect=[ep]))
     seqs, nbytes, done = {}, [0], [False]
@@ -60,7 +60,7 @@ SUBSCRIBER = textwrap.dedent("""
 
 
 def run_once(setup, fast: bool, duration_s: float, speed_mps: float, alpha_deg: float, model: str) -> dict:
-    from daq.session import open_session, zenoh_config
+    from daq.wire.session import open_session, zenoh_config
     from tests.support.fixtures_publisher import free_tcp_endpoint
     from tunnel_sim.node.commands import parse_script
     from tunnel_sim.node.node import TunnelNode
@@ -132,7 +132,7 @@ def core_rtf(setup, model: str, speed_mps: float, alpha_deg: float, sim_s: float
     stepper does, so the ratio to it charges the rig only for what is not the aeroelastic march.
     """
     from tunnel_sim.aeroelastic import MarchState, march
-    from tunnel_sim.aeroelastic.stepper import AeroelasticStepper
+    from tunnel_sim.aeroelastic.marchers.stepper import AeroelasticStepper
     from tunnel_sim.rig.simulation import RigSimulation
 
     m = setup.model(model)
@@ -260,7 +260,7 @@ def main() -> int:
 
 
 def _run(a: argparse.Namespace) -> int:
-    from tunnel_sim.aeroelastic.build import build_setup
+    from tunnel_sim.aeroelastic.options.build import build_setup
     from tunnel_sim.config import SimConfig
 
     cfg = SimConfig()

@@ -2,7 +2,7 @@
 
 Recordings of the default rig's shape (2 kHz x 2 sensors in 0.1 s blocks, truth at 200 Hz x 10 modes, state
 at 10 Hz; the test-fixture publisher's messages, tests/support/fixtures_publisher.py) of T and k*T simulated
-seconds are written with the DAQ's offline recorder, then converted with ``daq.replay.replay_to_rrd``
+seconds are written with the DAQ's offline recorder, then converted with ``viewer.replay.convert.replay_to_rrd``
 (default options: mesh at 100 Hz on the default drawn mesh, deflection x5). Printed per size: file MB,
 conversion wall time, simulated seconds converted per wall second, MB/s, .rrd MB per simulated second; and
 the scaling ratio ``(t(kT) / t(T)) / (size(kT) / size(T))`` (1.0 = time proportional to size; the fixed
@@ -33,8 +33,8 @@ from pathlib import Path
 
 import tests.support.fixtures_publisher as fx
 from daq import wire
-from daq.recorder import Recorder, RecorderOptions
-from daq.replay import ReplayOptions, replay_to_rrd
+from daq.recorder.recorder import Recorder, RecorderOptions
+from viewer.replay.convert import ReplayOptions, replay_to_rrd
 
 BLOCK_S = fx.BLOCK_SAMPLES / fx.SAMPLE_RATE_HZ
 

@@ -1,20 +1,21 @@
-"""``daq``: the DAQ command line (record, info, recover; replay is added by its own module).
+"""``daq``: the DAQ command line (record, info, recover; replay and monitor are added by the viewer).
 
-Subcommands are modules that define ``add_parser(subparsers)``, which registers the subcommand and sets
-``func(args) -> int`` on it. This file holds the three of the recorder; further ones (``daq replay``, :mod:`daq.replay_cli`)
-live in their own modules listed in :data:`EXTRA_SUBCOMMAND_MODULES`.
+Subcommands are functions ``add_parser(subparsers)``, which register the subcommand and set ``func(args) -> int``
+on it. This file holds the three of the recorder; further ones (``daq replay`` and ``daq monitor``, from
+:mod:`viewer.cli.replay` and :mod:`viewer.cli.monitor`) are entry points of the group
+:data:`SUBCOMMAND_ENTRY_POINTS` (``pyproject.toml``), so the DAQ, which sits below the viewer, never imports it.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+from importlib.metadata import entry_points
 import sys
 from pathlib import Path
 
-from daq import strict_json
+from daq.wire import strict_json
 
-__all__ = ["build_parser", "main", "EXTRA_SUBCOMMAND_MODULES"]
+__all__ = ["build_parser", "main", "SUBCOMMAND_ENTRY_POINTS"]
 
 EXIT_STATUS = {
     0: "success (daq recover: whatever was intact is in OUT; the report lists what was skipped)",
@@ -30,8 +31,8 @@ EXIT_STATUS = {
 }
 """Exit status of ``daq`` -> meaning (also in ``daq --help``)."""
 
-EXTRA_SUBCOMMAND_MODULES = ("daq.replay_cli", "daq.monitor_cli")
-"""Modules with ``add_parser(subparsers)`` that add further ``daq`` subcommands."""
+SUBCOMMAND_ENTRY_POINTS = "daq.subcommands"
+"""Entry-point group of the further ``daq`` subcommands: each names an ``add_parser(subparsers)``."""
 
 
 def _exit_epilog() -> str:
@@ -52,14 +53,14 @@ def _default_record_path(rig: str | None) -> Path:
     """``recordings/<date>_<rig>_<HHMMSS>.mcap`` (a free name) when ``daq record`` has no ``--out``."""
     import datetime
 
-    from daq.recordings_home import RECORDINGS_DIR, free_file_path, record_name
+    from daq.recording.home import RECORDINGS_DIR, free_file_path, record_name
 
     return free_file_path(RECORDINGS_DIR, record_name(rig, datetime.datetime.now()))
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    from daq.recorder import RecorderOptions, record
-    from daq.session import config_from_args, exposure_warning
+    from daq.recorder.recorder import RecorderOptions, record
+    from daq.wire.session import config_from_args, exposure_warning
 
     out = Path(args.out) if args.out is not None else _default_record_path(None if args.all_rigs else args.rig)
     options = RecorderOptions(
@@ -90,8 +91,8 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from daq.info import describe, format_info
-    from daq.mcapfile import Damage
+    from daq.recording.info import describe, format_info
+    from daq.recording.mcapfile import Damage
 
     info = describe(args.file)
     if args.json:
@@ -106,7 +107,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:
-    from daq.recover import recover
+    from daq.recording.recover import recover
 
     report = recover(args.broken, args.out, force=args.force)
     if args.json:
@@ -130,7 +131,7 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``record``, ``info`` and ``recover``."""
-    from daq.session import DEFAULT_ENDPOINT, add_session_arguments
+    from daq.wire.session import DEFAULT_ENDPOINT, add_session_arguments
 
     p = sub.add_parser("record", help="record a rig's Zenoh channels to MCAP",
                        description="Record a tunnel node's channels (vwt/<rig>/...) to an MCAP file until the run "
@@ -182,17 +183,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     add_parser(sub)
-    for name in EXTRA_SUBCOMMAND_MODULES:
-        importlib.import_module(name).add_parser(sub)
+    for entry in sorted(entry_points(group=SUBCOMMAND_ENTRY_POINTS), key=lambda e: e.name):
+        entry.load()(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``daq``; returns the exit code (:data:`EXIT_STATUS`)."""
-    from daq.mcapfile import DamagedMcapError, McapFileError
-    from daq.recorder import RecorderError
-    from daq.recover import RecoverOutputError
-    from daq.session import SessionConfigError
+    from daq.recording.mcapfile import DamagedMcapError, McapFileError
+    from daq.recorder.recorder import RecorderError
+    from daq.recording.recover import RecoverOutputError
+    from daq.wire.session import SessionConfigError
     from daq.wire import WireError
 
     args = build_parser().parse_args(argv)

@@ -122,7 +122,7 @@ def test_3d_kernel_sign_matches_planar_for_points_off_plane():
 # ----------------------------------------------------------------------------------------------- aeroelastic
 @pytest.fixture(scope="module")
 def setups():
-    from tunnel_sim.aeroelastic.build import build_setup
+    from tunnel_sim.aeroelastic.options.build import build_setup
 
     base = SimConfig()
     out = {}
@@ -132,7 +132,7 @@ def setups():
 
 
 def _tip(setup, alpha_deg, speed=40.0):
-    from tunnel_sim.aeroelastic.static import static_equilibrium
+    from tunnel_sim.aeroelastic.model.static import static_equilibrium
 
     st = static_equilibrium(setup.model("full").at_speed(speed), math.radians(alpha_deg))
     return float(setup.tip_mode_values @ st.q)
@@ -154,8 +154,8 @@ def test_options_reduce_to_linear_as_deflection_vanishes(setups, option):
 def test_numba_marcher_refuses_the_deformed_lattice_and_rom_is_not_deformed(setups):
     """The compiled marcher carries the vortex lift (tests/test_vortex_lift_march.py), not the lattice rebuilt
     about a static shape: it says so instead of marching the flat lattice under that option's name."""
-    from tunnel_sim.aeroelastic.lco import simulate_lco
-    from tunnel_sim.aeroelastic.marching import MarchState, march
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
+    from tunnel_sim.aeroelastic.marchers.marching import MarchState, march
 
     model = setups["deformed"].model("full")
     system = model.at_speed(40.0)
@@ -167,8 +167,8 @@ def test_numba_marcher_refuses_the_deformed_lattice_and_rom_is_not_deformed(setu
 
 
 def test_option_marcher_equals_numba_marcher_without_options(setups):
-    from tunnel_sim.aeroelastic.marching import MarchState, march
-    from tunnel_sim.aeroelastic.option_march import march_with_force
+    from tunnel_sim.aeroelastic.marchers.marching import MarchState, march
+    from tunnel_sim.aeroelastic.marchers.option_march import march_with_force
 
     model = setups["linear"].model("full")
     system = model.at_speed(50.0)
@@ -183,7 +183,7 @@ def test_option_marcher_equals_numba_marcher_without_options(setups):
 
 def test_frozen_vortex_lift_equals_option_static_force(setups):
     """The march's quasi-static vortex lift is the static equilibrium's (flat lattice, any q)."""
-    from tunnel_sim.aeroelastic.option_march import frozen_vortex_lift
+    from tunnel_sim.aeroelastic.marchers.option_march import frozen_vortex_lift
 
     setup = setups["lev"]
     opt = setup.aero_options
@@ -197,7 +197,7 @@ def test_frozen_vortex_lift_equals_option_static_force(setups):
 
 @pytest.mark.slow
 def test_flutter_with_options_equals_linear_at_zero_angle_and_differs_at_four(setups):
-    from tunnel_sim.aeroelastic.theory import flutter_record
+    from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 
     lin0 = flutter_record(setups["linear"], 0.0, aero_model="rom")
     lev0 = flutter_record(setups["lev"], 0.0, aero_model="rom")
@@ -225,9 +225,9 @@ def test_compiled_kernel_equals_numpy_kernel():
 def test_geometric_march_reduces_to_linear_march_as_deflection_vanishes():
     """The lattice following the plate equals the flat lattice as the deflection -> 0 (relative difference
     ~ deflection: 1e-2 deg gives ~1e-6, 1 deg ~4e-3 over 150 steps from rest)."""
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.geometric_march import GeometricState, march_geometric
-    from tunnel_sim.aeroelastic.marching import MarchState, march
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.marchers.geometric_march import GeometricState, march_geometric
+    from tunnel_sim.aeroelastic.marchers.marching import MarchState, march
 
     base = SimConfig()
     setup = build_setup(base.replace(aero=dataclasses.replace(base.aero, geometric_nonlinear_march=True)))
@@ -264,7 +264,7 @@ def test_vortex_lift_application_keeps_each_strip_total(full_delta):
 def test_lco_with_an_option_reports_the_response_at_the_point_asked_for(setups):
     """``tunnel-sim lco --point`` with an option on: the point's history is its mode values applied to the same
     march (so at the tip it equals the tip's), and a point nearer the root moves less."""
-    from tunnel_sim.aeroelastic.lco import simulate_lco
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 
     setup = setups["lev"]
     model = setup.model("full")

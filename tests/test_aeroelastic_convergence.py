@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from tunnel_sim.aeroelastic import ModalStructure, find_flutter
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.lco import simulate_lco
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 from tunnel_sim.config import AeroConfig, SimConfig
 from tunnel_sim.structure.model import INPLANE_ELEMENT_ORDER, _clamp_end_vertices
 from tunnel_sim.structure.mesh import clamp_facets

@@ -89,7 +89,7 @@ def test_a_varying_input_marched_at_once_equals_it_step_by_step(previous_input, 
     must give the same history to rounding, with the ``w^t`` term of a ROM carried across calls. A march
     longer than the limit of those products (here lowered to 10 steps) computes its terms step by step
     inside the kernel: the same history too."""
-    import tunnel_sim.aeroelastic.marching as marching
+    import tunnel_sim.aeroelastic.marchers.marching as marching
 
     if long_march:
         monkeypatch.setattr(marching, "INPUT_TERMS_MAX_STEPS", 10)

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from tunnel_sim.aeroelastic import MarchState, find_flutter, march, root_sweep, static_equilibrium
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.lco import simulate_lco
-from tunnel_sim.aeroelastic.theory import flutter_record
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
+from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 
 
 @pytest.fixture(scope="module")

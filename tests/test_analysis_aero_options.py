@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from analysis.inputs.aero_options import (AERO_OPTION_KEYS, aero_options_from_toml, aero_options_of,
                                           describe_aero_options)
 from analysis.report.theory import TheoryData, theory_from_objects
-from tunnel_sim.aeroelastic.aero_options import active_options
+from tunnel_sim.aeroelastic.options.aero_options import active_options
 from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import dump_toml
 

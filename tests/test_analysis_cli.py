@@ -1,7 +1,7 @@
 """The analysis CLI end to end on MCAP files written through the DAQ's own recorder and read by its reader.
 
 The recordings are synthetic (known calibration, LCO above 42.8 m/s, a buffeted 27 Hz mode below), written
-as wire-schema messages by :class:`daq.recorder.Recorder` (offline) and loaded by :func:`daq.reader.load_recording`.
+as wire-schema messages by :class:`daq.recorder.recorder.Recorder` (offline) and loaded by :func:`daq.recording.reader.load_recording`.
 The end-to-end test on a recording of the real nodes belongs to the campaign.
 """
 

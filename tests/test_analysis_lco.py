@@ -101,8 +101,8 @@ def test_a_real_growing_lco_from_the_simulator_is_reported_growing_then_settled(
     envelope then constant to 1 %."""
     from scipy.interpolate import CubicSpline
 
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.lco import simulate_lco
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 
     setup = build_setup()
     h = setup.cfg.material.thickness_m

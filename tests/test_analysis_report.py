@@ -60,7 +60,7 @@ def test_figures_carry_the_data_they_were_given():
 
 def test_reads_the_theory_json_of_tunnel_sim_theory(tmp_path):
     # the records exactly as tunnel-sim theory writes them (FlutterRecord / LcoRecord .to_dict())
-    from tunnel_sim.aeroelastic.theory import FlutterRecord, LcoRecord
+    from tunnel_sim.aeroelastic.solvers.theory import FlutterRecord, LcoRecord
 
     flutter = [FlutterRecord(a, bc, "full", 0.04, u, f, s, "ok", 0.05, [0.6, 0.3, 0.1]).to_dict()
                for a, bc, u, f, s in [(0.0, "zero", 42.8, 23.1, 0.0), (2.0, "zero", 46.0, 23.6, 10.0),

@@ -22,14 +22,14 @@ pytestmark = pytest.mark.slow  # builds the structural model and the lattice (ca
 
 @pytest.fixture(scope="module")
 def setup():
-    from tunnel_sim.aeroelastic.build import build_setup
+    from tunnel_sim.aeroelastic.options.build import build_setup
 
     return build_setup(SimConfig())
 
 
 @pytest.mark.parametrize("alpha_deg", [0.0, 3.0])
 def test_simulated_lco_recovered_through_the_accelerometer_chain(setup, alpha_deg):
-    from tunnel_sim.aeroelastic.lco import simulate_lco
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 
     h = setup.cfg.material.thickness_m
     model = setup.model("rom", "zero", 0.04)

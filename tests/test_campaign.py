@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from daq.reader import load_recording
+from daq.recording.reader import load_recording
 from tunnel_sim.campaign import CampaignOptions, CampaignPlan, campaign_script, planned_dwells, run_campaign
 from tunnel_sim.campaign.runner import free_tcp_endpoint
 from support.waiting import PipeLines

@@ -21,7 +21,7 @@ import sys
 import numpy as np
 import pytest
 
-from daq.reader import load_recording
+from daq.recording.reader import load_recording
 from tunnel_sim.campaign import CampaignOptions, CampaignPlan, run_campaign
 
 PLAN = CampaignPlan(alphas_deg=(1.0,), speeds_mps=(47.0, 50.0), dwell_s=20.0)

@@ -21,11 +21,11 @@ from mcap_protobuf.decoder import DecoderFactory
 
 import support.fixtures_publisher as fx
 from daq import wire
-from daq.mcapfile import McapFileError, TruncatedMcapError
-from daq.reader import load_recording
-from daq.recorder import Recorder, RecorderOptions, segment_path
-from daq.recover import recover
-from daq.session import open_session, zenoh_config
+from daq.recording.mcapfile import McapFileError, TruncatedMcapError
+from daq.recording.reader import load_recording
+from daq.recorder.recorder import Recorder, RecorderOptions, segment_path
+from daq.recording.recover import recover
+from daq.wire.session import open_session, zenoh_config
 from support.waiting import wait_until
 
 pytestmark = pytest.mark.e2e

@@ -18,12 +18,12 @@ from mcap_protobuf.decoder import DecoderFactory
 
 import support.fixtures_publisher as fx
 from daq import wire
-from daq.info import describe, format_info
-from daq.mcapfile import TruncatedMcapError
-from daq.reader import iter_raw_messages, load_recording
-from daq.recorder import Recorder, RecorderError, RecorderOptions, existing_segments, segment_path
-from daq.recover import RecoverError, recover
-from daq.session import SessionConfigError, zenoh_config
+from daq.recording.info import describe, format_info
+from daq.recording.mcapfile import TruncatedMcapError
+from daq.recording.reader import iter_raw_messages, load_recording
+from daq.recorder.recorder import Recorder, RecorderError, RecorderOptions, existing_segments, segment_path
+from daq.recording.recover import RecoverError, recover
+from daq.wire.session import SessionConfigError, zenoh_config
 
 
 def _write(out: Path, n_blocks: int, run_id: str = "run-a", skip: tuple[int, ...] = (), **options) -> Recorder:
@@ -78,7 +78,7 @@ def test_rotation_by_size_splits_without_losing_a_message(tmp_path):
 def test_rotation_by_duration(tmp_path, monkeypatch):
     import time
 
-    import daq.recorder
+    import daq.recorder.recorder
 
     class Clock:  # the recorder's clock, advanced by the test: a loaded machine cannot rotate early
         now_s = 1000.0
@@ -90,7 +90,7 @@ def test_rotation_by_duration(tmp_path, monkeypatch):
             return getattr(time, name)
 
     clock = Clock()
-    monkeypatch.setattr(daq.recorder, "time", clock)
+    monkeypatch.setattr(daq.recorder.recorder, "time", clock)
     out = tmp_path / "timed.mcap"
     rec = _write(out, 3, rotate_duration_s=0.05)
     clock.now_s += 0.06
@@ -270,7 +270,7 @@ def test_session_config_defaults_and_errors(tmp_path):
        st.booleans())
 def test_sample_times_are_each_blocks_t0_plus_k_periods_bit_for_bit(blocks, uniform):
     # the broadcast path for blocks of one length and period gives the general path's bits
-    from daq.reader import _sample_times
+    from daq.recording.reader import _sample_times
 
     if uniform:
         blocks = [(t0, blocks[0][1], blocks[0][2]) for t0, _, _ in blocks]

@@ -20,9 +20,9 @@ from mcap_protobuf.decoder import DecoderFactory
 
 import support.fixtures_publisher as fx
 from daq import wire
-from daq.reader import load_recording
-from daq.segments import segment_path
-from daq.session import open_session, zenoh_config
+from daq.recording.reader import load_recording
+from daq.recording.segments import segment_path
+from daq.wire.session import open_session, zenoh_config
 from support.waiting import PipeLines, finish_processes, wait_until
 from tunnel_sim.commands.cmd import send_command
 

@@ -25,9 +25,9 @@ from mcap.writer import Writer
 
 import support.fixtures_publisher as fx
 from daq import wire
-from daq.reader import load_recording
-from daq.recorder import Recorder, RecorderError, RecorderOptions, segment_path
-from daq.session import open_session, zenoh_config
+from daq.recording.reader import load_recording
+from daq.recorder.recorder import Recorder, RecorderError, RecorderOptions, segment_path
+from daq.wire.session import open_session, zenoh_config
 from support.waiting import PipeLines, wait_until
 
 pytestmark = pytest.mark.e2e

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from daq.replay import SUPPORTED_RERUN_LINE, check_rerun_version
+from viewer.replay.convert import SUPPORTED_RERUN_LINE, check_rerun_version
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 BOUNDED = ("rerun-sdk", "eclipse-zenoh", "protobuf", "mcap", "mcap-protobuf-support", "numba", "scikit-fem")

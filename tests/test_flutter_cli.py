@@ -86,9 +86,9 @@ def test_high_mode_negative_aero_damping_shrinks_with_lattice_refinement():
     is a discretisation artefact of the lattice, not flutter. Its time step is not the cause: at 40 m/s the
     mode has omega dt = 0.56, and the structure alone stays on |z| = 1 to 1e-12."""
     from tunnel_sim.aero.transfer import ModalTransfer
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.roots import roots_about as _eigen
-    from tunnel_sim.aeroelastic.system import ModalStructure
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.model.roots import roots_about as _eigen
+    from tunnel_sim.aeroelastic.model.system import ModalStructure
     from tunnel_sim.config import SimConfig
 
     def growth(n_panels: int, rho: float | None = None) -> float:

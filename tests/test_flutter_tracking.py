@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.flutter import find_flutter, find_flutter_refined, find_flutter_tracked
-from tunnel_sim.aeroelastic.roots import linearise as _linearised
-from tunnel_sim.aeroelastic.roots import roots_about as _eigen
-from tunnel_sim.aeroelastic.root_tracking import refine_root
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.solvers.flutter import find_flutter, find_flutter_refined, find_flutter_tracked
+from tunnel_sim.aeroelastic.model.roots import linearise as _linearised
+from tunnel_sim.aeroelastic.model.roots import roots_about as _eigen
+from tunnel_sim.aeroelastic.solvers.root_tracking import refine_root
 
 BAND_HZ = 60.0
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tunnel_sim.aeroelastic.inplane_study import StudyConfig, inplane_study
+from tunnel_sim.studies.inplane_study import StudyConfig, inplane_study
 
 pytestmark = pytest.mark.slow
 

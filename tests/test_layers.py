@@ -25,7 +25,7 @@ def _loaded_after(code: str) -> set[str]:
 
 
 def test_recorder_and_reader_load_no_physics():
-    loaded = _loaded_after("import daq.recorder, daq.reader, daq.recover, daq.info")
+    loaded = _loaded_after("import daq.recorder.recorder, daq.recording.reader, daq.recording.recover, daq.recording.info")
     assert "daq" in loaded and "zenoh" in loaded  # the probe did import the recorder
     assert not loaded & set(PHYSICS), sorted(loaded & set(PHYSICS))
 
@@ -40,7 +40,7 @@ def test_flutter_search_loads_neither_the_marcher_nor_the_wire():
     # `tunnel-sim flutter` is a start-up-bound command: numba (the marcher's compiler) and protobuf (the node's
     # wire) cost it a fifth of a second and it uses neither
     loaded = _loaded_after("import tunnel_sim.cli\ntunnel_sim.cli.build_parser()\n"
-                           "import tunnel_sim.aeroelastic.build, tunnel_sim.aeroelastic.theory, "
-                           "tunnel_sim.aeroelastic.flutter, tunnel_sim.rom_cache")
+                           "import tunnel_sim.aeroelastic.options.build, tunnel_sim.aeroelastic.solvers.theory, "
+                           "tunnel_sim.aeroelastic.solvers.flutter, tunnel_sim.aero.rom_cache")
     assert {"tunnel_sim", "scipy"} <= loaded  # the probe did import the search
     assert not loaded & {"numba", "llvmlite", "google", "matplotlib"}, sorted(loaded & {"numba", "llvmlite", "google", "matplotlib"})

@@ -22,8 +22,8 @@ import pytest
 
 rr = pytest.importorskip("rerun")
 
-from daq.reader import load_recording  # noqa: E402
-from daq.replay import ReplayOptions, replay_to_rrd  # noqa: E402
+from daq.recording.reader import load_recording  # noqa: E402
+from viewer.replay.convert import ReplayOptions, replay_to_rrd  # noqa: E402
 from support.waiting import wait_until  # noqa: E402
 from test_replay_rrd import blueprint_views, ns, rrd_store, rrd_table, scalars, sensor_volts  # noqa: E402
 
@@ -263,8 +263,8 @@ def test_a_stalled_monitor_drops_samples_and_never_holds_the_publisher_back(tmp_
     import rerun as rr
 
     import support.fixtures_publisher as fp
-    from daq.monitor import Monitor, MonitorOptions
-    from daq.session import open_session, zenoh_config
+    from viewer.monitor.live import Monitor, MonitorOptions
+    from daq.wire.session import open_session, zenoh_config
 
     ep = f"tcp/127.0.0.1:{_free_port()}"
     session = open_session(zenoh_config(listen=[ep]))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from daq import wire
-from tunnel_sim.aeroelastic.build import build_setup
+from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.config import SimConfig
 from tunnel_sim.node.commands import ScriptError, boundary_index, dispatch, load_script, parse_script
 from tunnel_sim.rig.simulation import RigSimulation
@@ -118,7 +118,7 @@ def test_block_size_does_not_change_the_physics(setup):
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from daq import strict_json  # noqa: E402
+from daq.wire import strict_json  # noqa: E402
 from tunnel_sim.node.commands import MAX_COMMAND_BYTES, MAX_ECHO_CHARS, decode_command  # noqa: E402
 
 ERROR_CLASSES = ("malformed: ", "unknown: ", "invalid: ", "refused: ", "internal: ")

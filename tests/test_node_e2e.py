@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from daq import wire
-from daq.session import open_session, zenoh_config
-from tunnel_sim.aeroelastic.build import build_setup
+from daq.wire.session import open_session, zenoh_config
+from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.commands.cmd import send_command
 from tunnel_sim.config import InstrumentsConfig, NodeConfig, SimConfig
 from tunnel_sim.node.commands import parse_script
@@ -334,7 +334,7 @@ def test_fast_and_real_time_runs_give_identical_bytes(base_setup):
 
 
 def test_protection_trips_on_forced_divergence_and_node_keeps_serving(base_setup):
-    from tunnel_sim.aeroelastic.marching import NewtonDivergence
+    from tunnel_sim.aeroelastic.marchers.marching import NewtonDivergence
 
     ep, rig = free_tcp_endpoint(), "e2eprot"
     cfg = e2e_cfg()

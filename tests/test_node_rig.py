@@ -10,9 +10,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.roots import roots_at_speed
-from tunnel_sim.aeroelastic.marching import NewtonDivergence
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.model.roots import roots_at_speed
+from tunnel_sim.aeroelastic.marchers.marching import NewtonDivergence
 from tunnel_sim.config import (AccelerometerConfig, InstrumentsConfig, ProtectionConfig, SimConfig)
 from tunnel_sim.rig.added_mass import loaded_model
 from tunnel_sim.rig.simulation import CommandRefused, RigSimulation

@@ -22,10 +22,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from daq import wire
-from daq.sequence import gaps_in
-from daq.session import PUBLISHING_QUEUE, exposure_warning, is_loopback_endpoint, listen_exposure_warning, open_session, zenoh_config
+from daq.recording.sequence import gaps_in
+from daq.wire.session import PUBLISHING_QUEUE, exposure_warning, is_loopback_endpoint, listen_exposure_warning, open_session, zenoh_config
 from tunnel_sim import cli
-from tunnel_sim.aeroelastic.build import build_setup
+from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.config import SimConfig
 from tunnel_sim.node.commands import parse_script
 from tunnel_sim.node.node import RigInUse, TunnelNode, rig_holders

@@ -2,7 +2,7 @@
 
 ``recordings/samples/alpha0-onset/recording.mcap`` was made once with the product (see
 ``recordings/samples/README.md``: a calibration and a 42-52 m/s sweep at 0 deg, ROM aerodynamics, seed 1, wire
-schema v1). The expected values below were computed ONCE from that file (by ``daq.reader.load_recording`` and
+schema v1). The expected values below were computed ONCE from that file (by ``daq.recording.reader.load_recording`` and
 ``analysis calibrate/lco/flutter`` at the commit that added it) and typed in here as the golden reference: they
 are not predictions of the physics but a record of what the file holds and what the analysis made of it. That
 is the point of a golden test: the day a change to the wire schema, the reader or the analysis makes them fail,
@@ -19,7 +19,7 @@ the change altered how every existing recording reads, and that must be a decisi
 Deliberate regeneration (a format bump, or a new sample):
 1. If the wire schema changed incompatibly: bump ``daq.wire.SCHEMA_VERSION`` (new package ``vwt.wire.v<N>``),
    keep this sample and this test as the fixture of the old version (the reader must still read it: add the
-   old version's decoder and keep it in ``daq.schema_compat.SUPPORTED_SCHEMA_VERSIONS``), and add a new sample
+   old version's decoder and keep it in ``daq.recording.schema_compat.SUPPORTED_SCHEMA_VERSIONS``), and add a new sample
    directory with its own golden test.
 2. Otherwise run ``recordings/samples/make_sample.sh``, then recompute the values with the snippet in
    ``recordings/samples/README.md`` ("Golden values") and replace them below in the same commit.
@@ -43,8 +43,8 @@ import pytest
 from mcap.writer import Writer
 
 from daq import wire
-from daq.reader import load_recording
-from daq.schema_compat import SUPPORTED_SCHEMA_VERSIONS, UnsupportedSchemaError
+from daq.recording.reader import load_recording
+from daq.recording.schema_compat import SUPPORTED_SCHEMA_VERSIONS, UnsupportedSchemaError
 
 SAMPLE_DIR = Path(__file__).resolve().parent.parent / "recordings" / "samples" / "alpha0-onset"
 SAMPLE = SAMPLE_DIR / "recording.mcap"
@@ -271,7 +271,7 @@ def test_newer_schema_is_a_one_line_error_for_analysis_and_replay(newer_file, tm
 def test_version_is_taken_from_the_schema_package_without_metadata(tmp_path):
     from mcap.reader import make_reader
 
-    from daq.schema_compat import schema_support
+    from daq.recording.schema_compat import schema_support
 
     path = tmp_path / "no-metadata.mcap"
     with open(path, "wb") as f:

@@ -11,8 +11,8 @@ import pytest
 
 import support.fixtures_publisher as fx
 from daq.cli import build_parser
-from daq.reader import load_recording
-from daq.recordings_home import (RECORDINGS_DIR, campaign_name, claim_directory, free_file_path, record_name,
+from daq.recording.reader import load_recording
+from daq.recording.home import (RECORDINGS_DIR, campaign_name, claim_directory, free_file_path, record_name,
                                  recording_name, safe_component)
 
 DAY = dt.date(2026, 12, 16)

@@ -24,8 +24,8 @@ import pytest
 
 rr = pytest.importorskip("rerun")
 
-from daq.reader import load_recording  # noqa: E402
-from daq.replay import ReplayOptions, replay_to_rrd  # noqa: E402
+from daq.recording.reader import load_recording  # noqa: E402
+from viewer.replay.convert import ReplayOptions, replay_to_rrd  # noqa: E402
 from support.waiting import wait_until  # noqa: E402
 from test_replay_rrd import ns, rrd_store, rrd_table, scalars, sensor_volts, write_fixture_recording  # noqa: E402
 

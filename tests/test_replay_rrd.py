@@ -1,9 +1,9 @@
-"""Replay (daq.replay): the produced .rrd read back with Rerun's own reader, checked against the MCAP.
+"""Replay (viewer.replay.convert): the produced .rrd read back with Rerun's own reader, checked against the MCAP.
 
-Recordings are made with the DAQ's offline recorder (``daq.recorder.Recorder(session=None)``) from the
+Recordings are made with the DAQ's offline recorder (``daq.recorder.recorder.Recorder(session=None)``) from the
 fixture publisher's messages (``tests/support/fixtures_publisher.block_messages``: sines on both sensors, 10 modal
 coordinates at 200 Hz, tunnel state at 10 Hz), plus run-start/alarm/run-end events. Every expected
-number is recomputed from the MCAP through ``daq.reader.load_recording`` and, for the plate, from the
+number is recomputed from the MCAP through ``daq.recording.reader.load_recording`` and, for the plate, from the
 structural model rebuilt from the recording's RunInfo configuration.
 """
 
@@ -23,10 +23,10 @@ rr = pytest.importorskip("rerun")
 
 from daq import wire  # noqa: E402
 from daq.cli import main as daq_main  # noqa: E402
-from daq.mcapfile import TruncatedMcapError  # noqa: E402
-from daq.reader import load_recording  # noqa: E402
-from daq.recorder import Recorder, RecorderOptions  # noqa: E402
-from daq.replay import (ReplayError, ReplayOptions, deflection_colors, mesh_decimation_stride,  # noqa: E402
+from daq.recording.mcapfile import TruncatedMcapError  # noqa: E402
+from daq.recording.reader import load_recording  # noqa: E402
+from daq.recorder.recorder import Recorder, RecorderOptions  # noqa: E402
+from viewer.replay.convert import (ReplayError, ReplayOptions, deflection_colors, mesh_decimation_stride,  # noqa: E402
                         replay_to_rrd)
 
 RIG = "default"
@@ -124,7 +124,7 @@ def sensor_volts(store, name: str) -> tuple[np.ndarray, np.ndarray]:
 
 def sensor_physical(store, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(sim_time ns, physical value) of one calibrated sensor's series of ``/sensors/physical``."""
-    from daq.rerun_layout import PHYSICAL
+    from viewer.replay.layout import PHYSICAL
 
     return series(store, "/sensors/physical", PHYSICAL[name][1])
 
@@ -355,7 +355,7 @@ def test_recording_without_truth_converts_without_mesh(tmp_path):
 
 
 def test_truncated_recording_is_recovered_and_says_what_was_lost(tmp_path):
-    from daq.recover import recover
+    from daq.recording.recover import recover
 
     full = write_fixture_recording(tmp_path / "full.mcap", blocks=300, chunk_size_bytes=64 * 1024)
     data = full.read_bytes()
@@ -385,7 +385,7 @@ def test_truncated_recording_is_recovered_and_says_what_was_lost(tmp_path):
 
 
 def test_segmented_recording_is_replayed_whole(tmp_path):
-    from daq.segments import existing_segments
+    from daq.recording.segments import existing_segments
 
     mcap = write_fixture_recording(tmp_path / "seg.mcap", blocks=120, chunk_size_bytes=16 * 1024,
                                    rotate_size_bytes=40 * 1024)

@@ -1,4 +1,4 @@
-"""The sensor channels' shared rows (daq.rerun_log.ChannelRows): every sample of every channel exactly once,
+"""The sensor channels' shared rows (viewer.replay.log.ChannelRows): every sample of every channel exactly once,
 at its own time, whatever blocks are lost and wherever the sends fall; read back from a real .rrd."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 rr = pytest.importorskip("rerun")
 
-from daq.rerun_log import PARTNER_WAIT_S, ChannelRows  # noqa: E402
+from viewer.replay.log import PARTNER_WAIT_S, ChannelRows  # noqa: E402
 from test_replay_rrd import ns, rrd_store, series  # noqa: E402
 
 PERIOD_S = 1 / 2000
@@ -132,8 +132,8 @@ def test_the_run_logger_gives_a_late_channel_its_own_entity_and_plot(tmp_path):
     """A channel first seen after the shared rows had started keeps every sample, on its own entity, with its
     own plot; the others stay on the shared rows."""
     from daq import wire
-    from daq.rerun_layout import build_blueprint
-    from daq.rerun_log import ReplaySummary, RunLogger
+    from viewer.replay.layout import build_blueprint
+    from viewer.replay.log import ReplaySummary, RunLogger
     from test_replay_rrd import blueprint_views, scalars
 
     rec = rr.RecordingStream("vwt-test-rows")
@@ -171,8 +171,8 @@ def test_any_sensor_clock_is_placed_or_skipped_never_raised(tmp_path, t0, period
     """A sensor block's clock straight from a file (not the recorder's checks): a block that cannot be placed on
     the timeline is skipped and counted, and the good blocks around it are all kept."""
     from daq import wire
-    from daq.rerun_log import ReplaySummary, RunLogger
-    from daq.validation import invalid_reason
+    from viewer.replay.log import ReplaySummary, RunLogger
+    from daq.recording.validation import invalid_reason
 
     rec = rr.RecordingStream("vwt-test-rows")
     rec.save(tmp_path / "clock.rrd")

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-import tunnel_sim.rom_cache as rom_cache
+import tunnel_sim.aero.rom_cache as rom_cache
 from tunnel_sim.aero import build_lattice, build_vortex_system
 from tunnel_sim.aero.rom import EigenROM, build_rom
 from tunnel_sim.config import AeroConfig, PlanformConfig
-from tunnel_sim.npz_store import InvalidCacheFile, read_checked_npz, write_checked_npz
-from tunnel_sim.rom_cache import RomDiskCache, rom_cache_key, rom_source_from_environment
+from tunnel_sim.storage.npz_store import InvalidCacheFile, read_checked_npz, write_checked_npz
+from tunnel_sim.aero.rom_cache import RomDiskCache, rom_cache_key, rom_source_from_environment
 
 RA = 7
 
@@ -67,8 +67,8 @@ def test_hit_returns_the_fresh_computation_bit_for_bit(tmp_path, system):
 
 
 def test_setup_serves_the_cached_rom_to_a_new_process(tmp_path):
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.flutter import find_flutter
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.solvers.flutter import find_flutter
 
     first = build_setup(rom_source=RomDiskCache(tmp_path))
     computed = first.rom()
@@ -132,7 +132,7 @@ def test_distrusted_file_is_recomputed_with_a_warning(tmp_path, system, caplog, 
     key = rom_cache_key(system, RA, True)
     path = cache.path_for(key)
     _damage(path, how, key)
-    with caplog.at_level(logging.WARNING, logger="tunnel_sim.rom_cache"):
+    with caplog.at_level(logging.WARNING, logger="tunnel_sim.aero.rom_cache"):
         again = cache(system, RA, True, compute)
     assert compute.calls == 2, "the damaged file is not trusted"
     warnings = [r for r in caplog.records if r.levelno == logging.WARNING]
@@ -157,7 +157,7 @@ def test_unwritable_directory_still_gives_the_rom(tmp_path, system, caplog):
     blocker = tmp_path / "not_a_directory"
     blocker.write_text("a file where the cache directory should be")
     compute = CountingCompute(system)
-    with caplog.at_level(logging.WARNING, logger="tunnel_sim.rom_cache"):
+    with caplog.at_level(logging.WARNING, logger="tunnel_sim.aero.rom_cache"):
         rom = RomDiskCache(blocker)(system, RA, True, compute)
     assert compute.calls == 1 and rom.n_states in (RA, RA + 1)
     assert any("cannot write" in r.getMessage() for r in caplog.records)

@@ -1,4 +1,4 @@
-"""Strict JSON: no NaN/Infinity token in anything the project writes (daq.strict_json and its callers)."""
+"""Strict JSON: no NaN/Infinity token in anything the project writes (daq.wire.strict_json and its callers)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from daq import strict_json
+from daq.wire import strict_json
 
 
 def _reject_constant(name: str):

@@ -23,8 +23,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from daq import wire
-from daq.reader import load_recording
-from daq.recover import RecoverError, recover
+from daq.recording.reader import load_recording
+from daq.recording.recover import RecoverError, recover
 from support.synthetic import DwellSpec, synthetic_calibration, synthetic_sweep
 from support.synthetic_mcap import write_recording_mcap
 

@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.marching import MarchState, march
-from tunnel_sim.aeroelastic.vortex_lift import STRIP_LOADING, vortex_lift_terms
-from tunnel_sim.aeroelastic.vortex_lift_kernel import pack_vortex_lift, vortex_lift_eval
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.marchers.marching import MarchState, march
+from tunnel_sim.aeroelastic.options.vortex_lift import STRIP_LOADING, vortex_lift_terms
+from tunnel_sim.aeroelastic.options.vortex_lift_kernel import pack_vortex_lift, vortex_lift_eval
 from tunnel_sim.config import ConfigError, SimConfig
 
 
@@ -71,7 +71,7 @@ def test_vortex_lift_terms_are_the_options_steady_vortex_lift(lev_setup):
 
 @pytest.mark.parametrize("aero_model", ["full", "rom"])
 def test_compiled_march_with_vortex_lift_equals_the_option_marcher(lev_setup, aero_model):
-    from tunnel_sim.aeroelastic.option_march import frozen_vortex_lift, march_with_force
+    from tunnel_sim.aeroelastic.marchers.option_march import frozen_vortex_lift, march_with_force
 
     model = lev_setup.model(aero_model)
     system = model.at_speed(52.2)
@@ -173,7 +173,7 @@ def test_node_flies_the_vortex_lift_and_its_lco_is_the_theorys():
     """The node's LCO with the option (truth at the tip, ROM, set to 52.2 m/s, 3 deg, no turbulence) is the
     theory's LCO with the same option on the node's own model at the fan's speed within 3 % (measured:
     15.42 against 15.57 h), and 20 % or more above the node without it (10.49 h; theory 10.59 h)."""
-    from tunnel_sim.aeroelastic.lco import simulate_lco
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 
     setup = _still_air_setup(leading_edge_vortex=True)
     h = setup.cfg.material.thickness_m

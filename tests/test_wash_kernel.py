@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tunnel_sim.aeroelastic.wash_kernel import wash_rows
+from tunnel_sim.aeroelastic.marchers.wash_kernel import wash_rows
 
 
 def _array_expression(alpha0_rad, speed_mps, gw, gu, n, p):
@@ -30,8 +30,8 @@ def test_wash_rows_equal_the_array_expression_bit_for_bit(w_cols, u_cols):
 
 
 def test_stepper_names_a_gust_of_the_wrong_width():
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.stepper import AeroelasticStepper
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.marchers.stepper import AeroelasticStepper
     from tunnel_sim.config import SimConfig
 
     setup = build_setup(SimConfig())

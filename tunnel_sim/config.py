@@ -316,7 +316,7 @@ class AeroConfig:
     geometric_nonlinear_march : bool
         Aerodynamic option (off in the paper): in the LCO march (``tunnel-sim lco``, the theory's LCO map;
         full lattice) the lattice follows the deforming plate, its wake shed from the moving trailing edge
-        (:mod:`tunnel_sim.aeroelastic.geometric_march`). About 100 times the cost of the linear march.
+        (:mod:`tunnel_sim.aeroelastic.marchers.geometric_march`). About 100 times the cost of the linear march.
     deformed_static_tolerance : float
         Convergence of the shape/load iteration of ``deformed_static_lattice``: change of the modal
         coordinates relative to their size, in [1e-12, 1e-2].

@@ -14,7 +14,7 @@ from typing import Any
 
 from analysis.calibration.factors import Calibration
 from analysis.inputs.recording import AnalysisInputError
-from daq import strict_json
+from daq.wire import strict_json
 
 __all__ = ["FORMAT", "VERSION", "calibration_to_dict", "calibration_from_dict", "save_calibration", "load_calibration"]
 

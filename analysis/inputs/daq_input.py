@@ -1,4 +1,4 @@
-"""Adapter from the DAQ's reader (:mod:`daq.reader`) to the analysis' :class:`~analysis.recording.Recording`.
+"""Adapter from the DAQ's reader (:mod:`daq.recording.reader`) to the analysis' :class:`~analysis.recording.Recording`.
 
 The only module of the analysis that knows the recording format. It takes what a real DAQ recorded: the
 ``accelerometer`` and ``strain`` channels, the tunnel state, the events and the run description (the
@@ -68,8 +68,8 @@ def damaged_spans_s(run: Any, damage: Any = ()) -> tuple[tuple[float, float], ..
 
     Parameters
     ----------
-    run : daq.reader.Run
-    damage : iterable of daq.mcapfile.Damage
+    run : daq.recording.reader.Run
+    damage : iterable of daq.recording.mcapfile.Damage
         What the reader skipped (spans with known times are kept).
     """
     spans: list[tuple[float, float]] = []
@@ -95,15 +95,15 @@ def damaged_spans_s(run: Any, damage: Any = ()) -> tuple[tuple[float, float], ..
 
 
 def recording_from_run(run: Any, source: str = "", damage: Any = ()) -> Recording:
-    """Convert one :class:`daq.reader.Run` to a :class:`Recording`.
+    """Convert one :class:`daq.recording.reader.Run` to a :class:`Recording`.
 
     Parameters
     ----------
-    run : daq.reader.Run
+    run : daq.recording.reader.Run
         One run of a loaded recording.
     source : str
         Name for reports (file and run id).
-    damage : iterable of daq.mcapfile.Damage
+    damage : iterable of daq.recording.mcapfile.Damage
         What the reader skipped: with the run's gaps, it gives the recording's ``damaged_s``.
 
     Returns
@@ -153,8 +153,8 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None) 
     AnalysisInputError
         If the file cannot be read as a recording (the reader's message is kept, e.g. "run daq recover").
     """
-    from daq.mcapfile import McapFileError
-    from daq.reader import load_recording
+    from daq.recording.mcapfile import McapFileError
+    from daq.recording.reader import load_recording
 
     try:
         rec = load_recording(path, include_truth=False)

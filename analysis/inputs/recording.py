@@ -1,7 +1,7 @@
 """The analysis' input: what a DAQ recording holds, as numpy arrays.
 
 The analysis is written against these small types, not against the file format. The DAQ reader
-(:mod:`daq.reader`) loads an MCAP recording into per-channel sample times (s) and values; an adapter in the CLI
+(:mod:`daq.recording.reader`) loads an MCAP recording into per-channel sample times (s) and values; an adapter in the CLI
 (:func:`analysis.cli`) turns that into a :class:`Recording`. Tests build :class:`Recording` objects from
 synthetic arrays directly.
 

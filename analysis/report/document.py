@@ -170,7 +170,7 @@ def write_report(
 
     Returns the report's path.
     """
-    from daq import strict_json
+    from daq.wire import strict_json
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

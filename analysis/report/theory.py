@@ -14,7 +14,7 @@ one file given) is walked, and every JSON object found anywhere in it that has a
 Objects holding parallel lists of those keys (``{"alpha_deg": 2, "speed_mps": [...], "amplitude_over_h":
 [...]}``) are expanded element-wise. Anything else is ignored; a directory without any such record is an
 error. This reads ``theory.json`` of ``tunnel-sim theory`` (``{"flutter": [FlutterRecord...], "lco":
-[LcoRecord...]}``, :mod:`tunnel_sim.aeroelastic.theory`); non-finite values (no flutter found, a diverged LCO
+[LcoRecord...]}``, :mod:`tunnel_sim.aeroelastic.solvers.theory`); non-finite values (no flutter found, a diverged LCO
 run) are left out.
 """
 

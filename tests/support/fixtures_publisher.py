@@ -2,7 +2,7 @@
 
 It exists so the DAQ can be tested end-to-end through real Zenoh sessions before (and independently of)
 the real tunnel node: sequence-numbered protobuf blocks from :mod:`daq.wire`, DAQ-bound publishers with
-``CongestionControl.BLOCK`` (:func:`daq.session.declare_data_publisher`), RunInfo published at run start and
+``CongestionControl.BLOCK`` (:func:`daq.wire.session.declare_data_publisher`), RunInfo published at run start and
 served by a queryable, a liveliness token, events for run start/calibration/run end. The signals are
 synthetic (sines, quantised like a 16-bit digitiser), chosen so a test can recompute every sample.
 
@@ -27,7 +27,7 @@ import numpy as np
 import zenoh
 
 from daq import wire
-from daq.session import declare_data_publisher, open_session, zenoh_config
+from daq.wire.session import declare_data_publisher, open_session, zenoh_config
 
 SAMPLE_RATE_HZ = 2000.0
 BLOCK_SAMPLES = 200  # 0.1 s blocks, as the default rig

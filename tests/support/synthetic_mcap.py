@@ -1,8 +1,8 @@
 """Write a synthetic :class:`~analysis.recording.Recording` as a wire-schema MCAP file (tests, benchmark).
 
 The messages are those of :mod:`daq.wire` (SensorBlock of 200 samples, TunnelState, Event, RunInfo with the
-configuration TOML), written through the DAQ's own offline recorder (:class:`daq.recorder.Recorder` with
-``session=None``), so the file is read back by :func:`daq.reader.load_recording` exactly as a recording of
+configuration TOML), written through the DAQ's own offline recorder (:class:`daq.recorder.recorder.Recorder` with
+``session=None``), so the file is read back by :func:`daq.recording.reader.load_recording` exactly as a recording of
 the real nodes would be. It is not the tunnel node: the signals are the synthetic ones of
 :mod:`support.synthetic`.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.inputs.recording import Recording
-from daq import strict_json
+from daq.wire import strict_json
 
 __all__ = ["write_recording_mcap"]
 
@@ -29,7 +29,7 @@ def write_recording_mcap(recording: Recording, out: str | Path, rig: str = "defa
     chunks: more of them, for the corruption tests).
     """
     from daq import wire
-    from daq.recorder import Recorder, RecorderOptions
+    from daq.recorder.recorder import Recorder, RecorderOptions
     from tunnel_sim.config_toml import config_from_dict, dump_toml
 
     out = Path(out)

@@ -1,7 +1,7 @@
 """The coupled aeroelastic model: discrete-time system, flutter, static equilibrium, limit cycles.
 
 The names below are loaded on first use (PEP 562), so that importing one module of the package, e.g.
-:mod:`tunnel_sim.aeroelastic.build` for a flutter search, does not load the others (the marcher loads numba,
+:mod:`tunnel_sim.aeroelastic.options.build` for a flutter search, does not load the others (the marcher loads numba,
 the flutter search scipy.optimize).
 """
 
@@ -11,30 +11,30 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from tunnel_sim.aeroelastic.flutter import FlutterPoint, find_flutter, find_flutter_refined, growth_rate
-    from tunnel_sim.aeroelastic.roots import RootSweep, root_sweep, roots_at_speed
-    from tunnel_sim.aeroelastic.marching import MarchResult, MarchState, NewtonDivergence, march
-    from tunnel_sim.aeroelastic.static import StaticDivergence, StaticState, static_equilibrium
-    from tunnel_sim.aeroelastic.system import AeroelasticModel, AeroelasticSystem, ModalStructure
+    from tunnel_sim.aeroelastic.solvers.flutter import FlutterPoint, find_flutter, find_flutter_refined, growth_rate
+    from tunnel_sim.aeroelastic.model.roots import RootSweep, root_sweep, roots_at_speed
+    from tunnel_sim.aeroelastic.marchers.marching import MarchResult, MarchState, NewtonDivergence, march
+    from tunnel_sim.aeroelastic.model.static import StaticDivergence, StaticState, static_equilibrium
+    from tunnel_sim.aeroelastic.model.system import AeroelasticModel, AeroelasticSystem, ModalStructure
 
 _MODULE_OF = {
-    "AeroelasticModel": "system",
-    "AeroelasticSystem": "system",
-    "ModalStructure": "system",
-    "MarchState": "marching",
-    "MarchResult": "marching",
-    "march": "marching",
-    "NewtonDivergence": "marching",
-    "StaticState": "static",
-    "StaticDivergence": "static",
-    "static_equilibrium": "static",
-    "roots_at_speed": "roots",
-    "root_sweep": "roots",
-    "RootSweep": "roots",
-    "find_flutter": "flutter",
-    "find_flutter_refined": "flutter",
-    "growth_rate": "flutter",
-    "FlutterPoint": "flutter",
+    "AeroelasticModel": "model.system",
+    "AeroelasticSystem": "model.system",
+    "ModalStructure": "model.system",
+    "MarchState": "marchers.marching",
+    "MarchResult": "marchers.marching",
+    "march": "marchers.marching",
+    "NewtonDivergence": "marchers.marching",
+    "StaticState": "model.static",
+    "StaticDivergence": "model.static",
+    "static_equilibrium": "model.static",
+    "roots_at_speed": "model.roots",
+    "root_sweep": "model.roots",
+    "RootSweep": "model.roots",
+    "find_flutter": "solvers.flutter",
+    "find_flutter_refined": "solvers.flutter",
+    "growth_rate": "solvers.flutter",
+    "FlutterPoint": "solvers.flutter",
 }
 
 __all__ = [

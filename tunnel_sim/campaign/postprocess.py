@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from daq import strict_json
+from daq.wire import strict_json
 from tunnel_sim.campaign.background import BackgroundCall
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.processes import python_module_command, run_checked, run_id_of
@@ -236,16 +236,16 @@ def _write_summary(out: Path, result: "CampaignResult") -> None:
 
 def compute_theory(config: Path | str | None, alphas_deg: Sequence[float], speeds_mps: Sequence[float],
                    flutter_model: str, lco_model: str) -> dict[str, Any]:
-    """The theory of a campaign's plan (:func:`tunnel_sim.aeroelastic.theory.theory_dataset`): JSON-ready dict.
+    """The theory of a campaign's plan (:func:`tunnel_sim.aeroelastic.solvers.theory.theory_dataset`): JSON-ready dict.
 
     The LCO is taken where the recording measures it, at the accelerometer of the nodes' configuration
     (RunInfo publishes the same position), as well as at the tip. Module-level and picklable, so that
     :class:`~tunnel_sim.campaign.background.BackgroundCall` runs it in its own process while the nodes fly.
     """
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.aeroelastic.theory import theory_dataset
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
     from tunnel_sim.config_toml import load_config
-    from tunnel_sim.rom_cache import rom_source_from_environment
+    from tunnel_sim.aero.rom_cache import rom_source_from_environment
 
     cfg = load_config(config)
     acc = cfg.instruments.accelerometer
@@ -288,7 +288,7 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
     t0 = time.perf_counter()
     if opts.theory:
         def theory_step() -> Any:
-            from tunnel_sim.theory_outputs import write_theory_outputs
+            from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
             if theory is not None:
                 log("campaign: collecting the theory (computed while the nodes ran) ...")

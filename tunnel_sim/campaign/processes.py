@@ -51,7 +51,7 @@ class _Progress:
 
     def __init__(self, endpoints: Sequence[str], rigs: Sequence[str]) -> None:
         from daq import wire
-        from daq.session import open_session, zenoh_config
+        from daq.wire.session import open_session, zenoh_config
 
         self._wire = wire
         self.latest: dict[str, Any] = {}

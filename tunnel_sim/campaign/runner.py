@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from daq import strict_json
+from daq.wire import strict_json
 from tunnel_sim.campaign.background import BackgroundCall
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.plan import campaign_script, planned_dwells

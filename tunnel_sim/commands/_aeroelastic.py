@@ -39,8 +39,8 @@ def check_zeta(zeta: float | None) -> float | None:
 
 def setup_from_args(args: argparse.Namespace):
     """Build the aeroelastic setup of ``--config`` with a note on stderr (the ROM from its disk cache)."""
-    from tunnel_sim.aeroelastic.build import build_setup
-    from tunnel_sim.rom_cache import rom_source_from_environment
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aero.rom_cache import rom_source_from_environment
 
     cfg = config_from_args(args)
     print("tunnel-sim: building the plate modes (cached) and the vortex lattice ...", file=sys.stderr, flush=True)

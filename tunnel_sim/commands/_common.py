@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from daq import strict_json
+from daq.wire import strict_json
 from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import load_config
 

@@ -49,7 +49,7 @@ def _default_out_dir(rigs: tuple[str, ...], seed: int) -> Path:
     """A new folder ``recordings/<today>_<rigs>_campaign-seed<seed>/`` (created here, so never reused)."""
     import datetime
 
-    from daq.recordings_home import RECORDINGS_DIR, campaign_name, claim_directory
+    from daq.recording.home import RECORDINGS_DIR, campaign_name, claim_directory
 
     return claim_directory(RECORDINGS_DIR, campaign_name(rigs, seed, datetime.date.today()))
 

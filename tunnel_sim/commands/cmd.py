@@ -16,8 +16,8 @@ import argparse
 import sys
 import time
 
-from daq import strict_json
-from daq.session import DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args, open_session
+from daq.wire import strict_json
+from daq.wire.session import DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args, open_session
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

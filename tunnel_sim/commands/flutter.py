@@ -52,8 +52,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tunnel_sim.aeroelastic.roots import root_sweep
-    from tunnel_sim.aeroelastic.theory import flutter_record
+    from tunnel_sim.aeroelastic.model.roots import root_sweep
+    from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 
     check_alpha(args.alpha)
     check_zeta(args.zeta)
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             "damping_ratio": sweep.damping_ratio,
         }
         if args.plot:
-            from tunnel_sim.plots import plot_root_locus, plot_root_sweep
+            from tunnel_sim.outputs.plots import plot_root_locus, plot_root_sweep
 
             d = Path(args.plot)
             d.mkdir(parents=True, exist_ok=True)

@@ -28,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tunnel_sim.aeroelastic.lco import simulate_lco
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 
     check_speed(args.speed)
     check_alpha(args.alpha)
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         "dt_s": r.dt_s,
     }
     if args.plot:
-        from tunnel_sim.plots import plot_lco_history
+        from tunnel_sim.outputs.plots import plot_lco_history
 
         d = Path(args.plot)
         d.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daq.session import SessionConfigError, exposure_warning, open_session, zenoh_config
+    from daq.wire.session import SessionConfigError, exposure_warning, open_session, zenoh_config
 
     try:
         config = zenoh_config(listen=args.listen, connect=args.connect, config_file=args.zenoh_config, mode="router")

@@ -13,7 +13,7 @@ One rig, one node: before building the model the node asks for the rig's livelin
 (``vwt/<rig>/alive/*``) and refuses to start (exit 4, one line naming the holder) if another node holds the
 rig, unless it is given an explicit identity with ``--node NAME`` (then only a node of that same name stops it).
 A node asked to listen beyond this host without authentication prints a WARNING line at start
-(:func:`daq.session.exposure_warning`). Exit codes: 0 done, 2 bad input (option, configuration, script,
+(:func:`daq.wire.session.exposure_warning`). Exit codes: 0 done, 2 bad input (option, configuration, script,
 Zenoh configuration), 4 the rig is held.
 """
 
@@ -24,8 +24,8 @@ import signal
 import sys
 import time
 
-from daq import strict_json
-from daq.session import (DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args,
+from daq.wire import strict_json
+from daq.wire.session import (DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args,
                          exposure_warning, open_session)
 from tunnel_sim.commands._common import add_config_argument, config_from_args as sim_config_from_args
 
@@ -61,12 +61,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tunnel_sim.aeroelastic.build import build_setup
+    from tunnel_sim.aeroelastic.options.build import build_setup
     from tunnel_sim.node.commands import ScriptError, load_script, parse_script
     from daq import wire
     from tunnel_sim.node.node import RigInUse, TunnelNode, check_rig_free, wait_for_connection
     from tunnel_sim.rig.simulation import RigSimulation
-    from tunnel_sim.rom_cache import rom_source_from_environment
+    from tunnel_sim.aero.rom_cache import rom_source_from_environment
 
     from tunnel_sim.rig.fan import validate_alpha, validate_speed
 

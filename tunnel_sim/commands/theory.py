@@ -7,7 +7,7 @@ import sys
 
 from tunnel_sim.commands._aeroelastic import (add_model_arguments, add_point_argument, check_alpha, parse_list,
                                              resolve_point, setup_from_args)
-from tunnel_sim.theory_outputs import write_theory_outputs
+from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -25,7 +25,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from tunnel_sim.aeroelastic.theory import theory_dataset
+    from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
 
     alphas = [check_alpha(a) for a in parse_list(args.alphas, "--alphas")]
     speeds = parse_list(args.speeds, "--speeds")

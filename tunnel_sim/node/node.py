@@ -14,7 +14,7 @@ A thin shell around :class:`tunnel_sim.rig.simulation.RigSimulation`; the keys, 
 
 A subscriber that stops reading costs that subscriber, never the rig: the data publishers use DROP congestion
 control (:data:`DATA_CONGESTION_CONTROL`). Zenoh keeps one transmission queue per link; when the queue towards a
-stalled subscriber (about 1 MB, :data:`daq.session.PUBLISHING_QUEUE`) is full, a put drops the message for that
+stalled subscriber (about 1 MB, :data:`daq.wire.session.PUBLISHING_QUEUE`) is full, a put drops the message for that
 link only, at once, so commands (``emergency_stop`` included) are still applied at the next block boundary, fast mode keeps
 its pace, a recorder that keeps up still gets every message and the stalled one sees sequence gaps (which it
 flags). With BLOCK, one stalled subscriber held the whole node for Zenoh's ``wait_before_close`` (5 s) per
@@ -45,8 +45,10 @@ from typing import Any, Callable
 import numpy as np
 import zenoh
 
-from daq import strict_json, wire
-from daq.session import declare_data_publisher
+from daq import wire
+
+from daq.wire import strict_json
+from daq.wire.session import declare_data_publisher
 from tunnel_sim.config_toml import dump_toml
 from tunnel_sim.node.commands import ScriptCommand, boundary_index, dispatch
 from tunnel_sim.rig.blocks import BlockOutput, EventData, SensorBlockData, StateData, TruthBlockData
@@ -201,7 +203,7 @@ class TunnelNode:
     Parameters
     ----------
     session : zenoh.Session
-        Open session (:func:`daq.session.open_session`).
+        Open session (:func:`daq.wire.session.open_session`).
     sim : RigSimulation
         The simulation (fresh: block 0, its run-start event pending).
     rig : str

@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.system import AeroelasticModel
+from tunnel_sim.aeroelastic.model.system import AeroelasticModel
 from tunnel_sim.arrays import Array
 
 __all__ = ["loaded_model"]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.stepper import AeroelasticStepper
+from tunnel_sim.aeroelastic.marchers.stepper import AeroelasticStepper
 from tunnel_sim.arrays import Array
 from tunnel_sim.config import SimConfig
 from tunnel_sim.rig.blocks import EventData

@@ -48,10 +48,10 @@ from typing import Any
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.build import AeroelasticSetup
-from tunnel_sim.aeroelastic.marching import MarchState, NewtonDivergence
-from tunnel_sim.aeroelastic.stepper import AeroelasticStepper
-from tunnel_sim.aeroelastic.system import AeroelasticModel
+from tunnel_sim.aeroelastic.options.build import AeroelasticSetup
+from tunnel_sim.aeroelastic.marchers.marching import MarchState, NewtonDivergence
+from tunnel_sim.aeroelastic.marchers.stepper import AeroelasticStepper
+from tunnel_sim.aeroelastic.model.system import AeroelasticModel
 from tunnel_sim.arrays import Array
 from tunnel_sim.config import SimConfig
 from tunnel_sim.rig.added_mass import loaded_model
@@ -76,7 +76,7 @@ class RigSimulation(RigControl):
     Parameters
     ----------
     setup : AeroelasticSetup
-        Structure, lattice and models of ``setup.cfg`` (built once: :func:`tunnel_sim.aeroelastic.build.build_setup`).
+        Structure, lattice and models of ``setup.cfg`` (built once: :func:`tunnel_sim.aeroelastic.options.build.build_setup`).
     seed : int
         Seed of the turbulence and the sensors' noise (>= 0).
     aero_model : str, optional

@@ -3,7 +3,7 @@
 A model is stored as ``<cache_dir>/structure-<key>.npz`` where the key is a SHA-256 over everything that
 determines it: planform, material, mesh settings, number of modes, and the source code of this package
 (plus the scikit-fem version). The file also carries a SHA-256 checksum of its arrays
-(:mod:`tunnel_sim.npz_store`); a file whose key or checksum does not match, or that cannot be read, is rebuilt
+(:mod:`tunnel_sim.storage.npz_store`); a file whose key or checksum does not match, or that cannot be read, is rebuilt
 and rewritten (atomically) with a logged warning, never trusted.
 
 Default directory: ``$VWT_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/vwt``, else ``~/.cache/vwt``.
@@ -18,7 +18,7 @@ import logging
 from pathlib import Path
 
 from tunnel_sim.config import SimConfig
-from tunnel_sim.npz_store import InvalidCacheFile, default_cache_dir, read_checked_npz, write_checked_npz
+from tunnel_sim.storage.npz_store import InvalidCacheFile, default_cache_dir, read_checked_npz, write_checked_npz
 from tunnel_sim.structure.model import ProgressCallback, StructuralModel, build_structural_model
 
 __all__ = ["default_cache_dir", "model_cache_key", "cache_path", "load_structural_model"]

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.lco import simulate_lco
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 from tunnel_sim.config import SimConfig
 
 VARIANTS = {

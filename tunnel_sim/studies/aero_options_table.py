@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from tunnel_sim.aeroelastic.build import build_setup
-from tunnel_sim.aeroelastic.theory import flutter_record
+from tunnel_sim.aeroelastic.options.build import build_setup
+from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 from tunnel_sim.config import SimConfig
 
 VARIANTS = {

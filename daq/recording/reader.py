@@ -1,0 +1,395 @@
+"""Loading a recording into numpy arrays, per run and per channel (what the analysis reads).
+
+``load_recording(path)`` reads a recording (the file and, by default, its numbered segments
+``<stem>.001<suffix>``...), decodes every message with the project's schema classes (:mod:`daq.wire`) and
+returns a :class:`McapRecording`: one :class:`Run` per ``run_id``, holding
+
+- ``sensors[name]`` (:class:`SensorChannel`): every block of the channel concatenated in sequence order,
+  ``t_s`` (simulation time of each sample, s) and ``values_v`` (volts as digitised, float32, exact);
+- ``truth`` (:class:`TruthChannel`): ``t_s``, ``q_modal`` (n, n_modes), ``tip_deflection_m``, ``speed_mps``;
+- ``state`` (:class:`StateChannel`): one row per TunnelState message;
+- ``events`` (list of :class:`EventRecord`), ``info`` (the RunInfo message, when recorded);
+- ``gaps``: missing sequence numbers per channel (a recording that joined late starts at its first
+  sequence, which is not a gap).
+
+A message that does not decode or fails :func:`daq.recording.validation.invalid_reason` (not finite, out of bounds,
+deeply nested JSON), and a block that goes back in time, is skipped with a :class:`SkippedMessageWarning`
+instead of refusing the file. The recorder's ``vwt/<rig>/foreign`` and ``vwt/<rig>/rejected`` channels are
+not data keys of the schema and are ignored like any channel this reader does not know.
+
+Per-sample times are rebuilt from each block's ``t0_s`` and ``sample_period_s``:
+``t = t0_s + k * sample_period_s``, k = 0..n-1 within the block.
+
+Every file is read through :func:`iter_messages`, which checks each chunk (sizes, decompression, CRC) and the
+summary (its CRC): a damaged chunk or stretch is skipped and listed in ``McapRecording.damage``
+(:class:`daq.recording.mcapfile.Damage`), never decoded and never skipped silently.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from daq import wire
+from daq.recording.mcapfile import Damage, McapFileError, check_mcap_file
+from daq.recording.schema_compat import check_supported, schema_support
+from daq.recording.segments import existing_segments
+from daq.recording.sequence import gaps_in
+from daq.recording.validation import invalid_reason, nonfinite_reason
+from daq.recording.message_stream import ALL_KINDS, iter_messages, iter_raw_messages, open_recording_file
+from daq.recording.types import (_STATE_FIELDS, EventRecord, McapRecording, Run, SensorChannel, StateChannel,
+                                 TruthChannel)
+
+__all__ = [
+    "SensorChannel",
+    "TruthChannel",
+    "StateChannel",
+    "EventRecord",
+    "Run",
+    "McapRecording",
+    "load_recording",
+    "iter_messages",
+    "iter_raw_messages",
+    "SkippedMessageWarning",
+    "open_recording_file",
+    "ALL_KINDS",
+    "Damage",
+]
+
+
+class SkippedMessageWarning(UserWarning):
+    """A message of a recording was skipped (does not decode, invalid, or going back in time)."""
+
+
+_MAX_WARNINGS_PER_FILE = 20
+
+
+class _Skips:
+    """Warns about the messages of one file that are skipped (the first few by name, then a count)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self.count = path, 0
+
+    def __call__(self, topic: str, why: str) -> None:
+        self.count += 1
+        if self.count <= _MAX_WARNINGS_PER_FILE:
+            warnings.warn(f"{str(self.path)!r}: skipped a message on {topic}: {why}", SkippedMessageWarning,
+                          stacklevel=3)
+
+    def close(self) -> None:
+        if self.count > _MAX_WARNINGS_PER_FILE:
+            warnings.warn(f"{str(self.path)!r}: skipped {self.count} invalid messages in all (only the first "
+                          f"{_MAX_WARNINGS_PER_FILE} named)", SkippedMessageWarning, stacklevel=3)
+
+
+def _topic_of(parsed: wire.ParsedKey) -> str:
+    """The key expression a parsed key came from (for the messages of the warnings)."""
+    return "/".join(x for x in ("vwt", parsed.rig, parsed.topic, parsed.name) if x)
+
+
+def _valid(parsed: wire.ParsedKey, m: Any, skip: _Skips) -> bool:
+    """Whether a decoded message passes :func:`daq.recording.validation.invalid_reason`; warns and skips it if not."""
+    why = invalid_reason(parsed.topic, m, arrays=False)  # the arrays: checked as the accumulators make them
+    if why is not None:
+        skip(_topic_of(parsed), why)
+        return False
+    return True
+
+
+def _forward_only(t0_s: np.ndarray, strict: bool, topic: str) -> np.ndarray:
+    """Indices of the messages (in sequence order) that do not go back in time; warns about the others."""
+    if t0_s.size < 2:
+        return np.arange(t0_s.size)
+    before = np.maximum.accumulate(t0_s)[:-1]
+    keep = np.concatenate(([True], t0_s[1:] > before if strict else t0_s[1:] >= before))
+    if not keep.all():
+        k = int(np.flatnonzero(~keep)[0])
+        warnings.warn(f"{topic}: skipped {int((~keep).sum())} message(s) going back in time (the first at "
+                      f"t = {float(t0_s[k])!r} s; time runs backwards)", SkippedMessageWarning, stacklevel=4)
+    return np.flatnonzero(keep)
+
+
+def _order(sequence: list[int]) -> np.ndarray:
+    """Indices sorting blocks by sequence, dropping duplicates (first kept)."""
+    seq = np.asarray(sequence, dtype=np.int64)
+    _, first = np.unique(seq, return_index=True)  # sorted unique sequences
+    return first
+
+
+def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Every sample's time, s: block ``b``'s ``k``-th sample at ``t0_s[b] + k * period_s[b]``.
+
+    Parameters
+    ----------
+    t0_s, period_s, counts : ndarray, shape (n_blocks,)
+        Each block's first sample time (s), sample period (s) and number of samples.
+
+    Returns
+    -------
+    ndarray, shape (counts.sum(),)
+        The same IEEE operations per sample whichever path: blocks of one length and one period (a run's
+        usual blocks) are one broadcast, without the sample-length index arrays the general path repeats
+        (on the paper campaign's 6.8 million samples a channel, those cost most of the recording's load).
+    """
+    t0_s = np.asarray(t0_s, dtype=np.float64)
+    period_s = np.asarray(period_s, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    if counts.size and np.all(counts == counts[0]) and np.all(period_s == period_s[0]):
+        offsets = np.arange(int(counts[0]), dtype=np.int64) * period_s[0]
+        return (t0_s[:, None] + offsets[None, :]).reshape(-1)
+    total = int(counts.sum())
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    k = np.arange(total) - np.repeat(starts, counts)
+    return np.repeat(t0_s, counts) + k * np.repeat(period_s, counts)
+
+
+class _SensorAcc:
+    def __init__(self) -> None:
+        self.values: list[np.ndarray] = []
+        self.t0: list[float] = []
+        self.dt: list[float] = []
+        self.seq: list[int] = []
+        self.last = None
+
+    def add(self, m) -> None:
+        values = np.array(m.values, dtype=np.float32)
+        why = nonfinite_reason("values", values)
+        if why is not None:
+            raise McapFileError(why)
+        self.values.append(values)
+        self.t0.append(m.t0_s)
+        self.dt.append(m.sample_period_s)
+        self.seq.append(m.sequence)
+        self.last = m
+
+    def build(self, name: str, topic: str, run_id: str) -> SensorChannel:
+        idx = _order(self.seq)
+        idx = idx[_forward_only(np.asarray(self.t0)[idx], True, topic)]
+        values = [self.values[i] for i in idx]
+        counts = np.array([v.size for v in values], dtype=np.int64)
+        t0 = np.asarray(self.t0)[idx]
+        dt = np.asarray(self.dt)[idx]
+        seq = np.asarray(self.seq, dtype=np.int64)[idx]
+        m = self.last
+        return SensorChannel(
+            name=name, t_s=_sample_times(t0, dt, counts),
+            values_v=np.concatenate(values) if values else np.zeros(0, np.float32),
+            sample_period_s=float(dt[0]), unit=m.unit, range_min_v=m.range_min_v, range_max_v=m.range_max_v,
+            resolution_v=m.resolution_v, bits=int(m.bits), sequence=seq, block_t0_s=t0, block_samples=counts,
+            sample_periods_s=dt, gaps=gaps_in(topic, run_id, seq, t0))
+
+
+class _TruthAcc:
+    def __init__(self) -> None:
+        self.q: list[np.ndarray] = []
+        self.tip: list[np.ndarray] = []
+        self.speed: list[np.ndarray] = []
+        self.t0: list[float] = []
+        self.dt: list[float] = []
+        self.seq: list[int] = []
+        self.n_modes: int | None = None
+
+    def add(self, m) -> None:
+        n_modes = int(m.n_modes)
+        if self.n_modes is None:
+            self.n_modes = n_modes
+        elif n_modes != self.n_modes:
+            raise McapFileError(f"truth block {m.sequence} has {n_modes} modes, earlier blocks {self.n_modes}")
+        q = np.array(m.q_modal, dtype=np.float64)
+        tip = np.array(m.tip_deflection_m, dtype=np.float64)
+        if n_modes == 0 or q.size != tip.size * n_modes:
+            raise McapFileError(f"truth block {m.sequence}: q_modal has {q.size} values, expected "
+                                f"{tip.size} samples x {n_modes} modes")
+        speed = np.array(m.speed_mps, dtype=np.float64)
+        why = (nonfinite_reason("q_modal", q) or nonfinite_reason("tip_deflection_m", tip)
+               or nonfinite_reason("speed_mps", speed))
+        if why is not None:
+            raise McapFileError(why)
+        self.q.append(q.reshape(tip.size, n_modes))
+        self.tip.append(tip)
+        self.speed.append(speed)
+        self.t0.append(m.t0_s)
+        self.dt.append(m.sample_period_s)
+        self.seq.append(m.sequence)
+
+    def build(self, topic: str, run_id: str) -> TruthChannel:
+        idx = _order(self.seq)
+        idx = idx[_forward_only(np.asarray(self.t0)[idx], True, topic)]
+        counts = np.array([self.tip[i].size for i in idx], dtype=np.int64)
+        t0 = np.asarray(self.t0)[idx]
+        dt = np.asarray(self.dt)[idx]
+        seq = np.asarray(self.seq, dtype=np.int64)[idx]
+        return TruthChannel(
+            t_s=_sample_times(t0, dt, counts), q_modal=np.concatenate([self.q[i] for i in idx]),
+            tip_deflection_m=np.concatenate([self.tip[i] for i in idx]),
+            speed_mps=np.concatenate([self.speed[i] for i in idx]), sample_period_s=float(dt[0]),
+            sequence=seq, block_t0_s=t0, gaps=gaps_in(topic, run_id, seq, t0))
+
+
+class _StateAcc:
+    def __init__(self) -> None:
+        self.rows: list[tuple] = []
+
+    def add(self, m) -> None:
+        self.rows.append((m.sequence, m.t_s, m.speed_set_mps, m.speed_mps, m.alpha_deg, m.air_density_kg_m3,
+                          m.turbulence_intensity, m.turbulence_length_scale_m, m.run_state, m.segment_id))
+
+    def build(self, topic: str, run_id: str) -> StateChannel:
+        a = np.array(self.rows, dtype=np.float64)
+        seq = a[:, 0].astype(np.int64)
+        idx = _order(seq.tolist())
+        idx = idx[_forward_only(a[idx, 1], False, topic)]
+        a, seq = a[idx], seq[idx]
+        cols = {name: a[:, i + 1] for i, name in enumerate(_STATE_FIELDS)}
+        return StateChannel(**cols, run_state=a[:, 8].astype(np.int64), segment_id=a[:, 9].astype(np.int64),
+                            sequence=seq, gaps=gaps_in(topic, run_id, seq, cols["t_s"]))
+
+
+def _payload(text: str) -> dict[str, Any]:
+    if not text:
+        return {}
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError:
+        return {"_unparsed": text}
+    return obj if isinstance(obj, dict) else {"_value": obj}
+
+
+def _unique_in_sequence_order(events: list) -> list:
+    """The events sorted by sequence number (stable), each sequence number kept once (the first)."""
+    order = np.argsort([e.sequence for e in events], kind="stable")
+    seen: set[int] = set()
+    unique = []
+    for e in (events[i] for i in order):
+        if e.sequence not in seen:
+            seen.add(e.sequence)
+            unique.append(e)
+    return unique
+
+
+class _RunAccumulator:
+    """Collects the decoded messages of a recording per (rig, run_id, instance) and builds the runs."""
+
+    def __init__(self, include_truth: bool) -> None:
+        self.include_truth = include_truth
+        self.runs: dict[tuple[str, str, int], Run] = {}
+        self.sensors: dict[tuple[str, str, int, str], _SensorAcc] = {}
+        self.truths: dict[tuple[str, str, int], _TruthAcc] = {}
+        self.states: dict[tuple[str, str, int], _StateAcc] = {}
+        self.instance: dict[tuple[str, str], int] = {}  # (rig, run_id) -> restarts seen (run_restart metadata)
+
+    def restart(self, rig: str, run_id: str) -> None:
+        """A segment's ``run_restart`` metadata: later messages of that run belong to a new instance."""
+        self.instance[(rig, run_id)] = self.instance.get((rig, run_id), 0) + 1
+
+    def add(self, parsed: wire.ParsedKey, m: Any) -> None:
+        """Account one decoded message of topic kind ``parsed.topic``."""
+        kind = parsed.topic
+        rk = (parsed.rig, m.run_id, self.instance.get((parsed.rig, m.run_id), 0))
+        r = self.runs.get(rk)
+        if r is None:
+            r = self.runs[rk] = Run(rig=rk[0], run_id=rk[1], instance=rk[2])
+        if kind == "sensor":
+            key = (*rk, parsed.name or "")
+            acc = self.sensors.get(key)
+            if acc is None:
+                acc = self.sensors[key] = _SensorAcc()
+            acc.add(m)
+        elif kind == "truth":
+            tacc = self.truths.get(rk)
+            if tacc is None:
+                tacc = self.truths[rk] = _TruthAcc()
+            tacc.add(m)
+        elif kind == "state":
+            sacc = self.states.get(rk)
+            if sacc is None:
+                sacc = self.states[rk] = _StateAcc()
+            sacc.add(m)
+        elif kind == "event":
+            r.events.append(EventRecord(t_s=m.t_s, kind=wire.EventKind.name(m.kind), text=m.text,
+                                        payload=_payload(m.payload_json), sequence=int(m.sequence)))
+        elif kind == "run" and r.info is None:
+            r.info = m
+
+    def build(self) -> list[Run]:
+        for (rig, run_id, inst, name), acc in self.sensors.items():
+            self.runs[(rig, run_id, inst)].sensors[name] = acc.build(name, wire.sensor_key(rig, name), run_id)
+        for (rig, run_id, inst), tacc in self.truths.items():
+            self.runs[(rig, run_id, inst)].truth = tacc.build(wire.truth_key(rig), run_id)
+        for (rig, run_id, inst), sacc in self.states.items():
+            self.runs[(rig, run_id, inst)].state = sacc.build(wire.state_key(rig), run_id)
+        for r in self.runs.values():
+            r.events = _unique_in_sequence_order(r.events)
+            r.sensors = dict(sorted(r.sensors.items()))
+        return list(self.runs.values())
+
+
+def _recording_paths(path: str | Path | Iterable[str | Path], segments: bool) -> list[Path]:
+    if isinstance(path, (str, Path)):
+        first = check_mcap_file(path)
+        paths = existing_segments(first) if segments else [first]
+        return paths if first in paths else [first]
+    return [Path(p) for p in path]
+
+
+def _load_file(p: Path, acc: _RunAccumulator, metadata: list[tuple[str, dict[str, str]]],
+               damage: list[Damage]) -> None:
+    """Read one file of a recording into ``acc`` (its metadata into ``metadata``, its damage into ``damage``)."""
+    decode = ALL_KINDS if acc.include_truth else ALL_KINDS - {"truth"}
+    with open_recording_file(p) as (mm, layout):
+        damage += layout.damage
+        check_supported(schema_support(layout), p)  # a newer wire schema: refused, see docs/RECORDING_FORMAT.md
+        file_metadata = [(m.name, dict(m.metadata)) for m in layout.metadata]
+        metadata += file_metadata
+        for name, d in file_metadata:
+            if name == "run_restart":  # this segment starts a new instance of that run
+                acc.restart(d.get("rig", ""), d.get("run_id", ""))
+        skip = _Skips(p)
+        for parsed, message, _log_ns in iter_messages(p, decode, damage, layout, mm, skip=skip):
+            if message is None or not _valid(parsed, message, skip):
+                continue
+            try:
+                acc.add(parsed, message)
+            except McapFileError as exc:  # non-finite samples, a truth block's mode count unlike its run's
+                skip(_topic_of(parsed), str(exc))
+        skip.close()
+
+
+def load_recording(path: str | Path | Iterable[str | Path], segments: bool = True,
+                   include_truth: bool = True) -> McapRecording:
+    """Load a recording into numpy arrays.
+
+    Parameters
+    ----------
+    path : path or iterable of paths
+        The recording's (first) file, or an explicit list of files.
+    segments : bool
+        With a single path, also read its numbered segments (``<stem>.001<suffix>``, ...).
+    include_truth : bool
+        Decode the truth channel (skip it to load faster when only the instruments matter).
+
+    Returns
+    -------
+    McapRecording
+        With ``damage``: every damaged stretch that was skipped (a chunk whose CRC does not match, a
+        damaged summary, a message that does not decode); the channels then show the matching gaps.
+
+    Raises
+    ------
+    McapFileError
+        A missing, garbage or truncated file (the message says to run ``daq recover``), or a truth
+        block whose shape is inconsistent.
+    daq.recording.schema_compat.UnsupportedSchemaError
+        (a McapFileError) The file was written with a newer wire schema than this reader's.
+    """
+    paths = _recording_paths(path, segments)
+    acc = _RunAccumulator(include_truth)
+    metadata: list[tuple[str, dict[str, str]]] = []
+    damage: list[Damage] = []
+    for p in paths:
+        _load_file(p, acc, metadata, damage)
+    return McapRecording(paths=paths, runs=acc.build(), metadata=metadata, damage=damage)

@@ -1,0 +1,2 @@
+"""What the theory writes: its figures (plots, matplotlib Agg) and its data set's files (theory_outputs:
+theory.json and the two plots)."""

@@ -1,0 +1,2 @@
+"""Files the physics reads back: the caches' one format (npz_store: checksummed .npz, read as untrusted input,
+written atomically) and the cache directory."""
