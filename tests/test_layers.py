@@ -44,3 +44,51 @@ def test_flutter_search_loads_neither_the_marcher_nor_the_wire():
                            "tunnel_sim.aeroelastic.solvers.flutter, tunnel_sim.aero.rom_cache")
     assert {"tunnel_sim", "scipy"} <= loaded  # the probe did import the search
     assert not loaded & {"numba", "llvmlite", "google", "matplotlib"}, sorted(loaded & {"numba", "llvmlite", "google", "matplotlib"})
+
+
+def test_old_import_paths_name_the_new_one():
+    # the policy for the flat layout's paths (docs/ARCHITECTURE.md, "Old import paths"): a named failure, and
+    # every new path it names exists
+    import importlib
+    import importlib.util
+
+    import pytest
+
+    import daq
+    import tunnel_sim
+
+    moved = {**daq.MOVED_MODULES, **tunnel_sim.MOVED_MODULES}
+    assert "daq.reader" in moved and "tunnel_sim.aeroelastic.marching" in moved
+    for old, new in moved.items():
+        assert importlib.util.find_spec(new) is not None, new
+        with pytest.raises(ModuleNotFoundError, match=f"^{old} moved to {new} "):
+            importlib.import_module(old)
+    with pytest.raises(ImportError, match="daq.recorder.Recorder moved to daq.recorder.recorder.Recorder"):
+        from daq.recorder import Recorder  # noqa: F401
+    # a script's `from daq.reader import ...` in a fresh interpreter: one line naming the new module
+    out = subprocess.run([sys.executable, "-c", "from daq.reader import open_recording"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    assert out.stderr.strip().splitlines()[-1] == (
+        "ModuleNotFoundError: daq.reader moved to daq.recording.reader (see docs/ARCHITECTURE.md)")
+
+
+def test_rooms_stay_small():
+    # docs/ARCHITECTURE.md: every folder of the four packages is a room of at most 14 modules (its __init__ and
+    # __main__ aside); the one-module-per-subcommand shell is the exception
+    exempt = {ROOT / "tunnel_sim" / "commands"}
+    for package in ("daq", "tunnel_sim", "analysis", "viewer"):
+        for folder in [ROOT / package, *(p for p in (ROOT / package).rglob("*") if p.is_dir())]:
+            if folder in exempt or "__pycache__" in folder.parts:
+                continue
+            modules = [p for p in folder.glob("*.py") if p.name not in ("__init__.py", "__main__.py")]
+            assert len(modules) <= 14, (folder.relative_to(ROOT), len(modules))
+
+
+def test_the_daq_command_line_has_the_viewers_subcommands():
+    # replay and monitor come through the daq.subcommands entry points, not an import of the viewer
+    import daq.cli
+
+    text = daq.cli.build_parser().format_help()
+    for command in ("record", "info", "recover", "replay", "monitor"):
+        assert command in text, command
