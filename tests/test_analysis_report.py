@@ -51,7 +51,12 @@ def test_figures_carry_the_data_they_were_given():
     colours = {tuple(np.round(line.get_ydata(), 6)): line.get_color() for line in ax.get_lines()}
     assert colours[(0.7, 1.6)] == colours[(0.6, 1.8)]
     assert plots.marker_for(0.0) == "o" and plots.marker_for(3.0) == "^" and plots.marker_for(4.0) == "*"
-    fig = plots.plot_flutter_speed(np.array([0.0, 3.0]), np.array([44.0, np.nan]), np.array([1.0, np.nan]))
+    from analysis.report.figure_data import OnsetData
+
+    nan = np.nan
+    fig = plots.plot_flutter_speed(OnsetData(np.array([0.0, 3.0]), np.array([44.0, nan]), np.array([42.0, nan]),
+                                             np.array([1.0, nan]), np.array([23.0, nan]), np.array([nan, nan]),
+                                             np.array([nan, nan])))
     drawn = [(tuple(ln.get_xdata()), tuple(ln.get_ydata())) for ln in fig.axes[0].get_lines()]
     assert ((0.0,), (44.0,)) in drawn
     # the angle without an onset is left out, not drawn as 0 or NaN

@@ -24,10 +24,10 @@ import numpy as np
 
 from analysis.report import plots
 from analysis.calibration.factors import Calibration
-from analysis.report.pipeline import AngleResult, DwellResult, dwell_displacement
+from analysis.report.pipeline import AngleResult, DwellResult
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import Recording
-from analysis.processing.spectra import amplitude_spectrum
+from analysis.report.figure_data import dwell_series, dwells_nearest, normalised_amplitude_data, onset_data
 from analysis.report.theory import TheoryData
 
 __all__ = ["FigureData", "figure_data", "lco_comparison_rows", "write_report"]
@@ -80,37 +80,6 @@ def _fmt(x: float | None, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
     return f"{x:.{digits}g}"
-
-
-def _time_history_series(
-    dwells: Sequence[DwellResult], recordings: Sequence[Recording], calibration: Calibration, target_mps: float,
-    highpass_hz: float,
-) -> tuple[float, list, list, float | None]:
-    """Per angle, the dwell nearest ``target_mps``: deflection / h over time and its FFT amplitude."""
-    by_source = {r.source: r for r in recordings}
-    best: dict[float, DwellResult] = {}
-    for r in dwells:
-        a = round(r.dwell.alpha_deg, 3)
-        if a not in best or abs(r.dwell.speed_set_mps - target_mps) < abs(best[a].dwell.speed_set_mps - target_mps):
-            best[a] = r
-    if not best:
-        return target_mps, [], [], None
-    speed = max(best.values(), key=lambda r: -abs(r.dwell.speed_set_mps - target_mps)).dwell.speed_set_mps
-    th, sp = [], []
-    resolution = None
-    for a in sorted(best):
-        r = best[a]
-        rec = by_source.get(r.source)
-        if rec is None:
-            continue
-        t, disp, fs = dwell_displacement(rec, calibration, r.dwell.start_s, r.dwell.end_s, highpass_hz)
-        static = r.static_tip_deflection_over_h if math.isfinite(r.static_tip_deflection_over_h) else 0.0
-        label = f"alpha = {a:g} deg, {r.dwell.speed_set_mps:.1f} m/s"
-        th.append((label, t, disp / r.thickness_m + static))
-        spec = amplitude_spectrum(disp / r.thickness_m, fs, zero_pad_factor=2)
-        resolution = spec.enbw_hz
-        sp.append((label, spec.frequencies_hz, spec.values))
-    return speed, th, sp, resolution
 
 
 def _tip_estimates(angles: Sequence[AngleResult], theory: TheoryData) -> dict[float, tuple[np.ndarray, np.ndarray]]:
@@ -189,14 +158,24 @@ def write_report(
     rec_models = sorted({r.aero_model for r in dwells if r.aero_model})
     rec_options = sorted({r.aero_options for r in dwells if r.aero_options is not None})
 
-    speed, th, sp, res = _time_history_series(dwells, recordings, calibration, time_history_speed_mps, highpass_hz)
-    if th:
+    near = dwells_nearest(dwells, time_history_speed_mps)
+    by_source = {r.source: r for r in recordings}
+    pairs = [dwell_series(by_source[r.source], calibration, r, highpass_hz) for r in near if r.source in by_source]
+    if pairs:
+        speed = max(near, key=lambda r: -abs(r.dwell.speed_set_mps - time_history_speed_mps)).dwell.speed_set_mps
+        th, sp = [p[0] for p in pairs], [p[1] for p in pairs]
         save(plots.plot_time_histories(th, speed), "fig14_time_histories.png",
-             f"Deflection / h at the accelerometer {acc_text} at {speed:.1f} m/s: the integrated accelerometer "
-             "plus the strain gauge's raw static estimate, which is the tip's, not the sensor's (cf. paper Figs. 12, 14, "
-             "which show the sensor near the tip).")
-        save(plots.plot_spectra(sp, speed, resolution_hz=res), "fig15_fft.png",
-             f"FFT of the deflection / h at the accelerometer at {speed:.1f} m/s (cf. Figs. 13, 15).")
+             f"Dynamic deflection / h at the accelerometer {acc_text} at {speed:.1f} m/s, from the integrated "
+             "accelerometer (which holds no mean); the strain gauge's raw static estimate, the tip's and not the "
+             "sensor's, is given in the legend, not added (cf. paper Figs. 12, 14).")
+        peaks = "; ".join(f"{s.label}: FFT peak {s.peak_over_h:.3g} h, cycle amplitude {s.cycle_amplitude_over_h:.3g} h"
+                          for s in sp)
+        save(plots.plot_spectra(sp, speed), "fig15_fft.png",
+             f"Amplitude spectrum of the deflection / h at the accelerometer at {speed:.1f} m/s over the whole dwell "
+             "(Hann, coherent gain corrected: a sinusoid of amplitude A h peaks at A; zero-padded 8 times, so a "
+             "tone between bins loses under 0.1 %). The tick at the peak is the dwell's time-domain cycle "
+             "amplitude: where the peak is lower, the limit cycle's amplitude and frequency wandered during the "
+             f"dwell and its line is spread over several bins ({peaks}). Cf. Figs. 13, 15.")
     theory_note = ("" if same_point else
                    " The theory was not evaluated at the accelerometer (run `tunnel-sim theory --point accelerometer`):"
                    " no theory curve is drawn, rather than one at another point.")
@@ -211,20 +190,26 @@ def write_report(
          "LCO amplitude / h at the tip: the model-based estimate (measured at-accelerometer amplitude x the "
          "theory's tip/accelerometer ratio of the LCO shape at that speed and angle; not a measurement) beside the "
          "theory's tip amplitude.")
-    theory_uf = {c.alpha_deg: theory.flutter_speed_at(c.alpha_deg) for c in theory_acc}
-    save(plots.plot_normalised_amplitude(fd.normalised_amplitude, theory_acc,
-                                         {k: v for k, v in theory_uf.items() if v}, "accelerometer", fd.lco_growing),
-         "fig18_normalised_amplitude.png",
-         "LCO amplitude / h at the accelerometer versus U / U_flutter, each side over its own flutter speed "
-         "(cf. Fig. 18).")
+    norm = normalised_amplitude_data(angles, theory, theory_acc)
+    save(plots.plot_normalised_amplitude(norm, "accelerometer"), "fig18_normalised_amplitude.png",
+         "LCO amplitude / h at the accelerometer versus U / U_flutter (cf. Fig. 18). Filled markers and dashed "
+         "theory: both divided by the same speed, the model's flutter speed at that angle (in the legend), so "
+         "curves that agree in m/s coincide. Open markers, dotted: the experiment over its own measured onset "
+         "(the first LCO dwell, up to one speed step above the flutter speed), the paper's normalisation."
+         + ("" if any(s.model_flutter_speed_mps for s in norm) else
+            " No theory flutter speed was given (--theory DIR): only the onset-normalised curve is drawn."))
     save(plots.plot_lco_frequency(fd.lco_frequency, theory_acc, "accelerometer", fd.lco_growing),
          "fig20_lco_frequency.png",
          "LCO frequency at the accelerometer versus speed per angle, theory at the same point (cf. Figs. 19, 20).")
-    save(plots.plot_flutter_speed(fd.alpha_deg, fd.onset_speed_mps, fd.onset_uncertainty_mps, theory.flutter,
-                                  fd.subcritical_mps), "fig10_flutter_speed.png",
-         "Flutter (LCO onset) speed versus angle, with the subcritical estimate (cf. Fig. 10).")
-    save(plots.plot_flutter_frequency(fd.alpha_deg, fd.onset_frequency_hz, theory.flutter), "fig11_flutter_frequency.png",
-         "Flutter frequency versus angle (cf. Fig. 11).")
+    od = onset_data(angles)
+    save(plots.plot_flutter_speed(od, theory.flutter), "fig10_flutter_speed.png",
+         "Flutter speed versus angle (cf. Fig. 10). Experiment: the first confirmed LCO dwell, its bar down to the "
+         "last stable dwell: the flutter speed lies in that bracket, the sweep resolves it to one speed step. "
+         "Subcritical: the zero-damping extrapolation with its standard uncertainty. Theory: the linear flutter "
+         "speed per in-plane condition.")
+    save(plots.plot_flutter_frequency(od, theory.flutter), "fig11_flutter_frequency.png",
+         "Flutter frequency versus angle (cf. Fig. 11): the LCO frequency at the first LCO dwell, at the "
+         "accelerometer, beside the theory's linear flutter frequency.")
     save(plots.plot_damping_trend(fd.damping, fd.damping_fits), "damping_trend.png",
          "Critical-mode damping from the turbulence response below flutter, and its extrapolation to zero.")
 
@@ -329,7 +314,7 @@ def write_report(
               "+/- 10 % or within two standard uncertainties of the trend, else growing or decaying (for LCO dwells; a buffeting envelope's trend is random). Theory columns: the theory at the same angle and speed, at the "
               "accelerometer and at the tip; tip est.: the model-based tip estimate. Static: the root strain gauge's "
               "raw estimate of the static tip deflection (its error and the corrected value: section above).", "",
-              "| alpha (deg) | U (m/s) | LCO | trend (change) | amplitude at acc. / h | theory at acc. / h | "
+              "| alpha (deg) | U (m/s) | LCO | trend (change) | amplitude at acc. / h (LCO: the limit cycle's; no: buffeting) | theory at acc. / h | "
               "f (Hz) | theory f (Hz) | tip est. (model-based) / h | theory tip / h | RMS-based / h | 2f / f | "
               "3f / f | envelope CV | static / h |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -8,7 +8,7 @@ star for alpha = 0, 1, 2, 3, 4 deg; experiment as markers joined by lines, theor
 function                  what                                                   paper
 ========================  =====================================================  ================
 plot_time_histories       tip deflection / h versus time at one speed            Figs. 12, 14
-plot_spectra              FFT amplitude of tip deflection / h at one speed       Figs. 13, 15
+plot_spectra              FFT amplitude of the deflection / h at one speed       Figs. 13, 15
 plot_lco_amplitude        LCO amplitude / h versus speed per angle               Figs. 16, 17
 plot_normalised_amplitude LCO amplitude / h versus U / U_flutter                 Fig. 18
 plot_lco_frequency        LCO frequency versus speed per angle                   Figs. 19, 20
@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from analysis.report.figure_data import NormalisedSeries, OnsetData, SpectrumSeries, TimeHistorySeries  # noqa: E402
 from analysis.report.theory import FlutterCurve, LcoCurve  # noqa: E402
 
 __all__ = [
@@ -73,52 +74,51 @@ def _figure(width: float = 6.4, height: float = 4.4) -> tuple[Figure, object]:
     return fig, ax
 
 
-def plot_time_histories(series: Sequence[tuple[str, np.ndarray, np.ndarray]], speed_mps: float,
-                        window_s: float = 0.5, where: str = "accelerometer") -> Figure:
-    """Tip deflection / h versus time (Figs. 12, 14).
+def plot_time_histories(series: Sequence[TimeHistorySeries], speed_mps: float, window_s: float = 0.5,
+                        where: str = "accelerometer") -> Figure:
+    """Dynamic deflection / h at the accelerometer versus time (Figs. 12, 14), over the first ``window_s`` s.
 
-    Parameters
-    ----------
-    series : sequence of (label, times_s (n,), deflection_over_h (n,))
-        One per angle; each is shown over its first ``window_s`` seconds, time from 0.
-    speed_mps : float
-        The speed, for the title.
+    The integrated accelerometer holds no mean: the strain gauge's static estimate (the tip's, not the
+    sensor's) is stated in each legend entry, not added to the curve.
     """
     fig, ax = _figure()
-    for label, t, w in series:
-        t = np.asarray(t) - t[0]
-        sel = t <= window_s
-        ax.plot(t[sel], np.asarray(w)[sel], lw=1.0, label=label)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"deflection at the {where} / h")
-    ax.set_title(f"Deflection at the {where} at {speed_mps:.1f} m/s (dynamic part + strain-gauge static estimate)")
-    _legend(ax)
+    for s in series:
+        sel = s.times_s <= window_s
+        static = (f"; static at the tip (strain gauge) {s.static_tip_over_h:+.2g} h"
+                  if np.isfinite(s.static_tip_over_h) else "")
+        ax.plot(s.times_s[sel], s.dynamic_over_h[sel], lw=1.0, label=s.label + static)
+    ax.set_xlabel("time from the dwell's start (s)")
+    ax.set_ylabel(f"dynamic deflection at the {where} / h")
+    ax.set_title(f"Deflection at the {where} at {speed_mps:.1f} m/s (integrated accelerometer, first {window_s:g} s)",
+                 fontsize=9)
+    _legend(ax, fontsize=7)
     return fig
 
 
-def plot_spectra(series: Sequence[tuple[str, np.ndarray, np.ndarray]], speed_mps: float, fmax_hz: float = 100.0,
-                 resolution_hz: float | None = None, where: str = "accelerometer") -> Figure:
-    """FFT amplitude of the tip deflection / h (Figs. 13, 15).
+def plot_spectra(series: Sequence[SpectrumSeries], speed_mps: float, fmax_hz: float = 100.0,
+                 where: str = "accelerometer") -> Figure:
+    """Amplitude spectrum of the deflection / h (Figs. 13, 15): a sinusoid of amplitude A h peaks at A.
 
-    Parameters
-    ----------
-    series : sequence of (label, frequencies_hz (k,), amplitude_over_h (k,))
-    speed_mps : float
-    fmax_hz : float
-        Upper frequency shown, Hz.
-    resolution_hz : float, optional
-        Stated in the title.
+    Each dwell's peak is marked with its value, and its time-domain cycle amplitude is drawn as a short
+    horizontal tick at the peak frequency: a line spread by amplitude or frequency wander peaks below it.
     """
     fig, ax = _figure()
     styles = ("-", "--", ":", "-.")
-    for i, (label, f, a) in enumerate(series):
-        sel = np.asarray(f) <= fmax_hz
-        ax.plot(np.asarray(f)[sel], np.asarray(a)[sel], styles[i % len(styles)], lw=1.0, label=label)
+    for i, s in enumerate(series):
+        sel = s.frequencies_hz <= fmax_hz
+        (line,) = ax.plot(s.frequencies_hz[sel], s.amplitude_over_h[sel], styles[i % len(styles)], lw=1.0,
+                          label=f"{s.label}: FFT peak {s.peak_over_h:.3g} h at {s.peak_frequency_hz:.4g} Hz")
+        if np.isfinite(s.cycle_amplitude_over_h):
+            ax.plot([s.peak_frequency_hz - 2.0, s.peak_frequency_hz + 2.0], [s.cycle_amplitude_over_h] * 2, "-",
+                    lw=2.0, color=line.get_color(), alpha=0.6,
+                    label=f"{s.label}: cycle amplitude {s.cycle_amplitude_over_h:.3g} h "
+                          f"(band sqrt(2) RMS {s.band_amplitude_over_h:.3g} h)")
     ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("amplitude / h")
-    res = f", resolution {resolution_hz:.3g} Hz" if resolution_hz else ""
-    ax.set_title(f"FFT of the deflection at the {where} at {speed_mps:.1f} m/s (Hann{res})")
-    _legend(ax)
+    ax.set_ylabel(f"amplitude of the deflection at the {where} / h")
+    res = f"resolution {series[0].resolution_hz:.3g} Hz" if series else ""
+    ax.set_title(f"FFT amplitude at the {where} at {speed_mps:.1f} m/s (Hann, {res}; a sinusoid of amplitude A "
+                 "peaks at A)", fontsize=8)
+    _legend(ax, fontsize=6)
     return fig
 
 
@@ -172,21 +172,37 @@ def plot_lco_amplitude(data: Mapping[float, tuple[np.ndarray, np.ndarray]], theo
     return fig
 
 
-def plot_normalised_amplitude(data: Mapping[float, tuple[np.ndarray, np.ndarray]], theory: Sequence[LcoCurve] = (),
-                              theory_flutter_speed: Mapping[float, float] | None = None, where: str = "tip",
-                              growing: Mapping[float, np.ndarray] | None = None) -> Figure:
-    """LCO amplitude / h versus U / U_flutter (Fig. 18): ``{alpha: (U / U_f, amplitude_over_h)}``.
+def plot_normalised_amplitude(series: Sequence[NormalisedSeries], where: str = "accelerometer") -> Figure:
+    """LCO amplitude / h versus U / U_flutter (Fig. 18), the same normaliser on both sides.
 
-    Theory curves are normalised by ``theory_flutter_speed[alpha]`` (its own flutter speed).
+    Filled markers: the experiment over the model's flutter speed; dashed: the theory over the same speed (the
+    legend gives it in m/s). Open markers, dotted: the experiment over its own onset (first LCO dwell), which
+    the sweep finds up to one speed step late; drawn for comparison with the paper's normalisation.
     """
     fig, ax = _figure()
-    _per_alpha(ax, data, growing=growing)
-    if theory_flutter_speed:
-        _theory_lco(ax, theory, "amplitude_over_h", {round(k, 6): v for k, v in theory_flutter_speed.items()})
-    ax.set_xlabel("U / U_flutter")
+    flagged = False
+    for s in series:
+        col, mk = color_for(s.alpha_deg), marker_for(s.alpha_deg)
+        x = s.by_model
+        if x is not None and x.size:
+            ax.plot(x, s.amplitude_over_h, "-", marker=mk, color=col, ms=5, lw=1.0,
+                    label=f"experiment, alpha = {s.alpha_deg:g} deg, U / U_f model ({s.model_flutter_speed_mps:.1f} m/s)")
+            if np.any(s.growing):
+                ax.plot(x[s.growing], s.amplitude_over_h[s.growing], "o", ms=12, mfc="none", mec="k", mew=1.0,
+                        label=None if flagged else "still growing (not settled)")
+                flagged = True
+        tx = s.theory_by_model
+        if tx is not None and tx.size:
+            ax.plot(tx, s.theory_amplitude_over_h, "--", lw=1.0, marker=mk, mfc="none", ms=4, color=col,
+                    label=f"theory, alpha = {s.alpha_deg:g} deg, U / U_f model ({s.model_flutter_speed_mps:.1f} m/s)")
+        xo = s.by_onset
+        if xo is not None and xo.size:
+            ax.plot(xo, s.amplitude_over_h, ":", marker=mk, mfc="none", color=col, ms=5, lw=1.0,
+                    label=f"experiment, alpha = {s.alpha_deg:g} deg, U / U_onset measured ({s.onset_speed_mps:.1f} m/s)")
+    ax.set_xlabel("U / U_flutter (the speed each curve is divided by: legend)")
     ax.set_ylabel(f"LCO amplitude at the {where} / h")
-    ax.set_title(f"Normalised LCO magnitude at the {where}: experiment and theory")
-    _legend(ax, fontsize=7)
+    ax.set_title(f"Normalised LCO magnitude at the {where}", fontsize=9)
+    _legend(ax, fontsize=6)
     return fig
 
 
@@ -203,40 +219,50 @@ def plot_lco_frequency(data: Mapping[float, tuple[np.ndarray, np.ndarray]], theo
     return fig
 
 
-def _flutter_vs_alpha(alpha: np.ndarray, y: np.ndarray, yerr: np.ndarray | None, theory: Sequence[FlutterCurve],
-                      field: str, ylabel: str, title: str) -> Figure:
-    fig, ax = _figure()
-    ok = np.isfinite(np.asarray(y, dtype=float))
-    ax.errorbar(np.asarray(alpha)[ok], np.asarray(y, dtype=float)[ok],
-                yerr=None if yerr is None else np.asarray(yerr, dtype=float)[ok],
-                fmt="o-", mfc="none", capsize=3, label="experiment (virtual rig)")
+def _theory_vs_alpha(ax, theory: Sequence[FlutterCurve], field: str) -> None:
     for i, c in enumerate(theory):
-        ax.plot(c.alpha_deg, getattr(c, field), ("s--", "D--", "^--")[i % 3], mfc="none", label=f"theory, {c.label}")
+        ax.plot(c.alpha_deg, getattr(c, field), ("s--", "D--", "^--")[i % 3], mfc="none",
+                label=f"theory (linear flutter), in-plane {c.label}")
+
+
+def plot_flutter_speed(data: OnsetData, theory: Sequence[FlutterCurve] = ()) -> Figure:
+    """Flutter speed versus angle (Fig. 10): the sweep's onset as the bracket it resolves, and the theory.
+
+    Marker: the first confirmed LCO dwell; its bar runs down to the last stable dwell (the flutter speed lies
+    between: the sweep's resolution of one speed step). The subcritical zero-damping estimate is drawn with its
+    standard uncertainty.
+    """
+    fig, ax = _figure()
+    ok = np.isfinite(data.onset_speed_mps)
+    below = np.where(np.isfinite(data.bracket_below_mps), data.bracket_below_mps, 0.0)
+    ax.errorbar(data.alpha_deg[ok], data.onset_speed_mps[ok], yerr=np.vstack([below[ok], np.zeros(int(ok.sum()))]),
+                fmt="o-", mfc="none", capsize=4,
+                label="experiment: first LCO dwell; bar down to the last stable dwell (flutter lies between)")
+    sub = np.isfinite(data.subcritical_mps)
+    if np.any(sub):
+        err = np.where(np.isfinite(data.subcritical_uncertainty_mps), data.subcritical_uncertainty_mps, 0.0)
+        ax.errorbar(data.alpha_deg[sub], data.subcritical_mps[sub], yerr=err[sub], fmt="x:", capsize=3,
+                    label="subcritical damping extrapolation (+/- 1 standard uncertainty)")
+    _theory_vs_alpha(ax, theory, "speed_mps")
     ax.set_xlabel("steady angle of attack alpha (deg)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    _legend(ax, fontsize=8)
+    ax.set_ylabel("flutter speed (m/s)")
+    ax.set_title("Flutter velocity versus steady angle of attack", fontsize=9)
+    _legend(ax, fontsize=7)
     return fig
 
 
-def plot_flutter_speed(alpha_deg: np.ndarray, speed_mps: np.ndarray, speed_uncertainty_mps: np.ndarray | None = None,
-                       theory: Sequence[FlutterCurve] = (), subcritical_mps: np.ndarray | None = None) -> Figure:
-    """Flutter (LCO onset) speed versus angle (Fig. 10), optionally with the subcritical estimates."""
-    fig = _flutter_vs_alpha(alpha_deg, speed_mps, speed_uncertainty_mps, theory, "speed_mps", "flutter speed (m/s)",
-                            "Flutter velocity versus steady angle of attack")
-    if subcritical_mps is not None:
-        ax = fig.axes[0]
-        sub = np.asarray(subcritical_mps, dtype=float)
-        ok = np.isfinite(sub)
-        ax.plot(np.asarray(alpha_deg)[ok], sub[ok], "x:", label="subcritical damping extrapolation")
-        _legend(ax, fontsize=8)
+def plot_flutter_frequency(data: OnsetData, theory: Sequence[FlutterCurve] = (), where: str = "accelerometer") -> Figure:
+    """Flutter frequency versus angle (Fig. 11): the LCO frequency at the onset dwell, and the theory's."""
+    fig, ax = _figure()
+    ok = np.isfinite(data.onset_frequency_hz)
+    ax.plot(data.alpha_deg[ok], data.onset_frequency_hz[ok], "o-", mfc="none",
+            label=f"experiment: LCO frequency at the first LCO dwell, at the {where}")
+    _theory_vs_alpha(ax, [c for c in theory if np.any(np.isfinite(c.frequency_hz))], "frequency_hz")
+    ax.set_xlabel("steady angle of attack alpha (deg)")
+    ax.set_ylabel("flutter frequency (Hz)")
+    ax.set_title("Flutter frequency versus steady angle of attack", fontsize=9)
+    _legend(ax, fontsize=7)
     return fig
-
-
-def plot_flutter_frequency(alpha_deg: np.ndarray, frequency_hz: np.ndarray, theory: Sequence[FlutterCurve] = ()) -> Figure:
-    """Flutter (LCO onset) frequency versus angle (Fig. 11)."""
-    return _flutter_vs_alpha(alpha_deg, frequency_hz, None, [c for c in theory if np.any(np.isfinite(c.frequency_hz))],
-                             "frequency_hz", "flutter frequency (Hz)", "Flutter frequency versus steady angle of attack")
 
 
 def plot_damping_trend(data: Mapping[float, tuple[np.ndarray, np.ndarray]],
