@@ -9,6 +9,9 @@ Commands (JSON keys fixed; scripts read them)::
             "skipped_dwells": [{"speed_mps", "alpha_deg", "start_s", "end_s", "status", "lost_spans_s"}, ...]}
     analysis flutter FILE... --calibration CAL.json [--json]
         -> {"angles": [{"alpha_deg", "onset_speed_mps", "onset_frequency_hz", "subcritical_estimate_mps", ...}]}
+    analysis export FILE [--calibration CAL.json] --format csv|parquet|netcdf --out PATH
+        (every sample of every channel with time, run, dwell, speed and angle columns; units in the CSV's
+        ``#`` header lines, in Parquet's field metadata, in netCDF's attributes)
     analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR [--flutter-json ONSET.json]
         (--flutter-json: also the onset document of ``analysis flutter --json``, from the same dwell
         analysis, written before the figures)
@@ -125,9 +128,8 @@ def _analyse(args: argparse.Namespace):
 
 def _turbulence_intensity(recordings: Sequence[Recording]) -> float | None:
     for rec in recordings:
-        ti = rec.described("tunnel.turbulence.intensity")
-        if ti is not None:
-            return float(ti)
+        if rec.turbulence_intensity is not None:
+            return rec.turbulence_intensity
     return None
 
 
@@ -251,6 +253,29 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from analysis.calibration.io import load_calibration
+    from analysis.data.export import export_table
+    from analysis.data.frames import MissingOptionalDependency
+    from analysis.data.opened import open_recording
+
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise AnalysisInputError(f"--out {args.out}: no such directory {str(out.parent)!r}")
+    cal = load_calibration(args.calibration) if args.calibration else None
+    rec = open_recording(args.file, args.rig)
+    for line in rec.warnings:
+        _warn(line)
+    table = rec.table(cal, settle_s=args.settle_s)
+    try:
+        export_table(table, args.format, out)
+    except MissingOptionalDependency as exc:
+        raise AnalysisInputError(str(exc)) from None
+    print(f"{table.n_rows} samples of {len(table.attrs['run_ids'])} run(s), {len(table.columns)} columns, "
+          f"written to {out} ({args.format})")
+    return 0
+
+
 def _rig_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", default=None, metavar="NAME", help="analyse only this rig's runs (default: every run)")
 
@@ -308,6 +333,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the onset document of 'analysis flutter --json' (the same dwell analysis, "
                         "done once), before the figures")
     p.set_defaults(func=cmd_report)
+    p = sub.add_parser("export", help="every sample of every channel, calibrated, as CSV, Parquet or netCDF")
+    p.add_argument("file", metavar="FILE", help="MCAP recording (its numbered segments are read too)")
+    p.add_argument("--calibration", default=None, metavar="CAL.json",
+                   help="calibration file: adds the calibrated columns (velocity m/s, tip deflection m)")
+    p.add_argument("--format", required=True, choices=("csv", "parquet", "netcdf"),
+                   help="csv (no extra), parquet or netcdf (pip install \".[export]\")")
+    p.add_argument("--out", required=True, metavar="PATH", help="file to write (replaced atomically)")
+    p.add_argument("--settle-s", type=float, default=5.0, dest="settle_s",
+                   help="dwell settling time for the dwell column, s (default 5, as the analysis)")
+    _rig_option(p)
+    p.set_defaults(func=cmd_export)
     return parser
 
 

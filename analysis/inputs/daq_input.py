@@ -39,9 +39,11 @@ def _description(run: Any) -> dict[str, Any]:
 
 
 def _run_info(run: Any) -> dict[str, Any]:
-    """What RunInfo says beside the configuration: instrument positions, the node's aerodynamic model.
+    """What RunInfo says beside the configuration (see :attr:`Recording.run_info`).
 
-    ``{"instruments": {name: {"x_m", "y_m", "kind"}}, "aero_model": str | None, "description": str}``.
+    ``{"instruments": {name: {"x_m", "y_m", "kind", "unit", "sample_rate_hz"}}, "aero_model": str | None,
+    "description": str, "node", "seed", "fast_mode", "schema_version", "frequencies_hz", "n_modes",
+    "start_wall_time_ns", "model_summary": dict}``.
     """
     info = run.info
     if info is None:
@@ -49,18 +51,27 @@ def _run_info(run: Any) -> dict[str, Any]:
     out: dict[str, Any] = {"description": str(getattr(info, "description", "") or "")}
     inst = {}
     for i in getattr(info, "instruments", None) or ():
-        inst[str(i.name)] = {"x_m": float(i.x_m), "y_m": float(i.y_m), "kind": str(getattr(i, "kind", ""))}
+        inst[str(i.name)] = {"x_m": float(i.x_m), "y_m": float(i.y_m), "kind": str(getattr(i, "kind", "")),
+                             "unit": str(getattr(i, "unit", "")), "sample_rate_hz": float(getattr(i, "sample_rate_hz", 0.0))}
     out["instruments"] = inst
     summary_text = getattr(info, "model_summary_json", "") or ""
-    aero = None
+    summary: Any = {}
     if summary_text:
         try:
-            aero = json.loads(summary_text).get("aero_model")
-        except (json.JSONDecodeError, AttributeError):
-            aero = None
-    out["aero_model"] = aero
+            summary = json.loads(summary_text)
+        except json.JSONDecodeError:
+            summary = {}
+    summary = summary if isinstance(summary, dict) else {}
+    out["aero_model"] = summary.get("aero_model")
+    out["model_summary"] = summary
+    out["node"] = str(getattr(info, "node", ""))
+    out["seed"] = int(getattr(info, "seed", 0))
+    out["fast_mode"] = bool(getattr(info, "fast_mode", False))
+    out["schema_version"] = int(getattr(info, "schema_version", 0))
+    out["frequencies_hz"] = [float(f) for f in getattr(info, "frequencies_hz", ())]
+    out["n_modes"] = int(getattr(info, "n_modes", 0))
+    out["start_wall_time_ns"] = int(getattr(info, "start_wall_time_ns", 0))
     return out
-
 
 
 def damaged_spans_s(run: Any, damage: Any = ()) -> tuple[tuple[float, float], ...]:
@@ -131,14 +142,18 @@ def recording_from_run(run: Any, source: str = "", damage: Any = ()) -> Recordin
             np.asarray(st.run_state) == wire.RunState.RUNNING,
         )
     events = tuple(Event(float(e.t_s), str(e.kind), dict(e.payload)) for e in sorted(run.events, key=lambda e: e.t_s))
+    channels = {name: sig for name in run.sensors if (sig := signal(name)) is not None}
     return Recording(
-        accelerometer_v=signal(ACCELEROMETER_CHANNEL),
-        strain_v=signal(STRAIN_CHANNEL),
+        accelerometer_v=channels.get(ACCELEROMETER_CHANNEL),
+        strain_v=channels.get(STRAIN_CHANNEL),
         tunnel=state,
         events=events,
         description={**_description(run), "run_info": _run_info(run)},
         source=source or f"{run.rig}/{run.run_id}",
         damaged_s=damaged_spans_s(run, damage),
+        channels=channels,
+        rig=str(run.rig),
+        run_id=str(run.run_id),
     )
 
 

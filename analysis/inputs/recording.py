@@ -201,7 +201,12 @@ class Recording:
         Where it came from (file name), for reports.
     damaged_s : sequence of (float, float)
         Time spans (s) where the recording lost data (a damaged chunk skipped by the reader, a sequence
-        gap): a dwell that touches one is not analysed (:func:`analysis.pipeline.analyse_dwells`).
+        gap): a dwell that touches one is not analysed (:func:`analysis.report.pipeline.analyse_dwells`).
+    channels : mapping of str to Signal
+        Every instrument channel of the run by name (``accelerometer``, ``strain``, and any other the rig
+        published), volts; ``accelerometer_v`` and ``strain_v`` are two of them. Empty: just those two.
+    rig, run_id : str
+        Which rig and run this is ("" when built from arrays).
     """
 
     accelerometer_v: Signal | None = None
@@ -211,6 +216,60 @@ class Recording:
     description: Mapping[str, Any] = field(default_factory=dict)
     source: str = ""
     damaged_s: Sequence[tuple[float, float]] = ()
+    channels: Mapping[str, Signal] = field(default_factory=dict)
+    rig: str = ""
+    run_id: str = ""
+
+    def __post_init__(self) -> None:
+        # ``accelerometer_v`` and ``strain_v`` are the channels of those names (kept in step under replace())
+        channels = dict(self.channels)
+        for name, sig in (("accelerometer", self.accelerometer_v), ("strain", self.strain_v)):
+            if sig is None:
+                channels.pop(name, None)
+            else:
+                channels[name] = sig
+        object.__setattr__(self, "channels", dict(sorted(channels.items())))
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The run's configuration as recorded (the node's SimConfig TOML in RunInfo, as nested dicts; ``{}``
+        when the recording holds none): ``config["tunnel"]["turbulence"]``, ``config["instruments"]``..."""
+        return {k: v for k, v in self.description.items() if k != "run_info"}
+
+    @property
+    def run_info(self) -> dict[str, Any]:
+        """What RunInfo says beside the configuration: ``node``, ``description``, ``seed``, ``fast_mode``,
+        ``schema_version``, ``frequencies_hz``, ``n_modes``, ``start_wall_time_ns``, ``aero_model``,
+        ``model_summary`` and ``instruments`` (``{name: {kind, x_m, y_m, unit, sample_rate_hz}}``);
+        ``{}`` when not recorded."""
+        value = self.description.get("run_info")
+        return dict(value) if isinstance(value, Mapping) else {}
+
+    @property
+    def instruments(self) -> dict[str, dict[str, Any]]:
+        """Per instrument: RunInfo's entry (kind, position m, unit, sample rate Hz) merged over the
+        configuration's table of it (``strain`` is the configuration's ``strain_gauge``)."""
+        cfg = self.config.get("instruments", {})
+        names = set(self.run_info.get("instruments", {})) | set(self.channels)
+        out = {}
+        for name in sorted(names):
+            table = cfg.get({"strain": "strain_gauge"}.get(name, name), {}) if isinstance(cfg, Mapping) else {}
+            out[name] = {**(dict(table) if isinstance(table, Mapping) else {}),
+                         **self.run_info.get("instruments", {}).get(name, {})}
+        return out
+
+    @property
+    def turbulence(self) -> dict[str, Any]:
+        """The configuration's ``[tunnel.turbulence]`` table as recorded (intensity, length scale m, spectrum...);
+        ``{}`` when the recording holds no configuration."""
+        value = self.described("tunnel.turbulence", "config.tunnel.turbulence")
+        return dict(value) if isinstance(value, Mapping) else {}
+
+    @property
+    def turbulence_intensity(self) -> float | None:
+        """sigma_u / U of the run's turbulence as configured (None if the recording does not say)."""
+        value = self.turbulence.get("intensity")
+        return None if value is None else float(value)
 
     def damage_touching(self, start_s: float, end_s: float) -> list[tuple[float, float]]:
         """The damaged spans (``damaged_s``) that overlap ``[start_s, end_s]``, s."""

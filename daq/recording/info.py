@@ -33,19 +33,23 @@ def _decode_json_values(d: dict[str, str]) -> dict[str, Any]:
 
 
 def _scan_messages(p: Path, decode: frozenset[str], damage: list[Damage], layout: McapLayout, buf: Any
-                   ) -> tuple[dict[tuple[str, str], list[tuple[int, float]]], dict[str, list[int]], dict[str, int]]:
-    """Sequence numbers per (topic, run), log-time span and message count per topic, of one open file."""
+                   ) -> tuple[dict[tuple[str, str], list[tuple[int, float]]], dict[str, list[int]], dict[str, int],
+                              dict[str, int]]:
+    """Sequence numbers per (topic, run), log-time span, message count and sensor samples per topic, of one open file."""
     sequences: dict[tuple[str, str], list[tuple[int, float]]] = {}
     log_span: dict[str, list[int]] = {}
     counts: dict[str, int] = {}
+    samples: dict[str, int] = {}
     for parsed, m, log_ns in iter_messages(p, decode, damage, layout, buf):
         topic = _topic(parsed)
         counts[topic] = counts.get(topic, 0) + 1
+        if parsed.topic == "sensor" and m is not None:
+            samples[topic] = samples.get(topic, 0) + len(m.values)
         span = log_span.setdefault(topic, [log_ns, log_ns])
         span[0], span[1] = min(span[0], log_ns), max(span[1], log_ns)
         if m is not None:
             sequences.setdefault((topic, m.run_id), []).append((int(m.sequence), log_ns / 1e9))
-    return sequences, log_span, counts
+    return sequences, log_span, counts, samples
 
 
 def _topic(parsed: Any) -> str:
@@ -59,7 +63,8 @@ def describe(path: str | Path) -> dict[str, Any]:
     Returns a JSON-ready dict: ``file``, ``bytes``, ``library``, the format (``schema_version``,
     ``schema_version_source``, ``recorder``, ``reader_schema_versions``, ``support``: full / unknown / newer,
     ``fully_supported``: see :mod:`daq.recording.schema_compat`), ``messages``, ``start_s``/``end_s``
-    (log time = simulation time, s), ``channels`` (topic, schema, count, sequence range per run),
+    (log time = simulation time, s), ``channels`` (topic, schema, count, sequence range per run, and
+    ``samples`` of each sensor channel: the samples its decoded blocks hold),
     ``runs`` (from the ``run`` metadata), ``gaps`` (recomputed from the wire sequence numbers, per topic
     and run), ``recorder_gaps`` (the ``gap`` metadata the recorder wrote), ``events`` (calibration,
     alarm, run start/end metadata), ``summary`` (the recorder's ``recording_summary``), ``attachments``,
@@ -89,7 +94,7 @@ def describe(path: str | Path) -> dict[str, Any]:
         info["attachments"] = list(layout.attachments)
         # a newer schema's messages are not decoded with this one; RunInfo carries no sequence
         decode = ALL_KINDS - {"run"} if support.status in ("full", "unknown") else frozenset()
-        sequences, log_span, counts = _scan_messages(p, decode, damage, layout, mm)
+        sequences, log_span, counts, samples = _scan_messages(p, decode, damage, layout, mm)
     channel_list = []
     for cid, ch in sorted(layout.channels.items()):
         schema = layout.schemas.get(ch.schema_id)
@@ -122,6 +127,8 @@ def describe(path: str | Path) -> dict[str, Any]:
         ch["sequences"] = seq_by_topic.get(ch["topic"], {})
         span = log_span.get(ch["topic"])
         ch["start_s"], ch["end_s"] = (span[0] / 1e9, span[1] / 1e9) if span else (None, None)
+        if ch["topic"] in samples:
+            ch["samples"] = samples[ch["topic"]]
     info["channels"] = channels
     info["gaps"] = gaps
 
@@ -170,8 +177,9 @@ def format_info(info: dict[str, Any]) -> str:
         span = "" if ch["start_s"] is None else f"  t {ch['start_s']:.3f} .. {ch['end_s']:.3f} s"
         seqs = "; ".join(f"run {rid[:8]} seq {s['first_sequence']}..{s['last_sequence']}"
                          for rid, s in ch["sequences"].items())
+        n = f"  {ch['samples']} samples" if "samples" in ch else ""
         lines.append(f"    {ch['topic']:<36} {ch['schema'] or '-':<26} {ch['messages']:>8} msgs{span}"
-                     + (f"  ({seqs})" if seqs else ""))
+                     + (f"  ({seqs})" if seqs else "") + n)
     if info["gaps"]:
         lines.append(f"  GAPS: {len(info['gaps'])}")
         for g in info["gaps"][:20]:
