@@ -67,7 +67,7 @@ def config_from_dict(data: Mapping[str, Any]) -> SimConfig:
 
 
 def load_config(path: str | Path | None = None) -> SimConfig:
-    """Load a configuration from a TOML file; ``None`` gives the paper's defaults.
+    """Load a configuration from a TOML file; ``None`` gives the paper's defaults, ``"-"`` reads standard input.
 
     Raises
     ------
@@ -76,11 +76,17 @@ def load_config(path: str | Path | None = None) -> SimConfig:
     """
     if path is None:
         return SimConfig()
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(str(path), f"cannot read configuration file: {exc.strerror}") from None
+    if str(path) == "-":
+        import sys
+
+        raw = sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1)
+        path = Path("<stdin>")
+    else:
+        path = Path(path)
+        try:
+            raw = path.read_bytes()
+        except OSError as exc:
+            raise ConfigError(str(path), f"cannot read configuration file: {exc.strerror}") from None
     if len(raw) > MAX_CONFIG_BYTES:
         raise ConfigError(str(path), f"configuration file is {len(raw)} bytes; at most {MAX_CONFIG_BYTES} are read")
     try:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from tunnel_sim.campaign.plan import CampaignPlan
+from tunnel_sim.config import SimConfig
 
 __all__ = ["CampaignError", "CampaignOptions", "CampaignResult", "StepOutcome"]
 
@@ -32,8 +33,9 @@ class CampaignOptions:
         Fast clock (as fast as possible); False runs the nodes in real time.
     model : str
         Aerodynamics of the nodes: ``"full"`` or ``"rom"``.
-    config : path or None
-        Configuration TOML for the nodes and the theory.
+    config : SimConfig, path or None
+        Configuration for the nodes and the theory: a :class:`~tunnel_sim.config.SimConfig` (written to
+        ``out_dir/config.toml``, which the nodes and the theory then read), a TOML file, or None (the defaults).
     seed : int
         Seed of the first rig (turbulence and noise).
     node_listen : list of str or None
@@ -59,7 +61,7 @@ class CampaignOptions:
     rigs: tuple[str, ...] = ("default",)
     fast: bool = True
     model: str = "full"
-    config: str | None = None
+    config: "SimConfig | str | Path | None" = None
     seed: int = 1
     node_listen: list[str] | None = None
     theory_flutter_model: str = "full"

@@ -24,12 +24,15 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 from daq.wire import strict_json
 from tunnel_sim.campaign.background import BackgroundCall
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.processes import python_module_command, run_checked, run_id_of
+
+if TYPE_CHECKING:
+    from tunnel_sim.config import SimConfig
 
 __all__ = ["ANALYSIS_JOBS", "compute_theory", "summary_rows", "format_summary"]
 
@@ -234,7 +237,7 @@ def _write_summary(out: Path, result: "CampaignResult") -> None:
     (out / "summary.json").write_text(strict_json.dumps(doc, indent=1), encoding="utf-8")
 
 
-def compute_theory(config: Path | str | None, alphas_deg: Sequence[float], speeds_mps: Sequence[float],
+def compute_theory(config: "SimConfig | Path | str | None", alphas_deg: Sequence[float], speeds_mps: Sequence[float],
                    flutter_model: str, lco_model: str) -> dict[str, Any]:
     """The theory of a campaign's plan (:func:`tunnel_sim.aeroelastic.solvers.theory.theory_dataset`): JSON-ready dict.
 
@@ -247,7 +250,9 @@ def compute_theory(config: Path | str | None, alphas_deg: Sequence[float], speed
     from tunnel_sim.config_toml import load_config
     from tunnel_sim.aero.rom_cache import rom_source_from_environment
 
-    cfg = load_config(config)
+    from tunnel_sim.config import SimConfig
+
+    cfg = config if isinstance(config, SimConfig) else load_config(config)
     acc = cfg.instruments.accelerometer
     return theory_dataset(build_setup(cfg, rom_source=rom_source_from_environment()), alphas_deg, speeds_mps, flutter_model, lco_model,
                           point_m=[acc.x_m, acc.y_m], point_label="accelerometer")

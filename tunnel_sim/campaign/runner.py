@@ -15,6 +15,7 @@ This is an orchestration shell (processes, files, Zenoh); the procedure itself i
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Callable
@@ -43,6 +44,7 @@ def run_campaign(opts: CampaignOptions, log: Callable[[str], None] = print) -> C
         A node failed or hung, or the output folder is not usable (the message names it and shows its log).
         A failed post-processing step does not raise: it is recorded in ``CampaignResult.steps``.
     """
+    opts = _with_config_file(opts)
     result, script_path = _prepare(opts)
     # the theory needs only the plan and the configuration: computed in its own process while the nodes fly
     theory = (BackgroundCall(compute_theory, opts.config, opts.plan.alphas_deg, opts.plan.speeds_mps,
@@ -83,6 +85,22 @@ def _fly_and_process(opts: CampaignOptions, result: CampaignResult, script_path:
     result.completed = not interrupted
     _post_process(opts, result, result.recording, log, theory)
     return result
+
+
+def _with_config_file(opts: CampaignOptions) -> CampaignOptions:
+    """The options with the configuration as a file: a :class:`SimConfig` object is written to
+    ``out_dir/config.toml`` (the nodes' processes and the theory read that file)."""
+    from tunnel_sim.config import SimConfig
+
+    if not isinstance(opts.config, SimConfig):
+        return opts
+    from tunnel_sim.config_toml import dump_toml
+
+    out = Path(opts.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "config.toml"
+    path.write_text(dump_toml(opts.config), encoding="utf-8")
+    return dataclasses.replace(opts, config=str(path))
 
 
 def _prepare(opts: CampaignOptions) -> tuple[CampaignResult, Path]:

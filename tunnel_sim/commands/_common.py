@@ -12,8 +12,9 @@ from tunnel_sim.config_toml import load_config
 
 
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--config FILE`` (TOML; the paper's defaults when absent)."""
-    parser.add_argument("--config", metavar="FILE", default=None, help="TOML configuration (default: the paper's values)")
+    """Add ``--config FILE`` (TOML; ``-`` reads standard input; the paper's defaults when absent)."""
+    parser.add_argument("--config", metavar="FILE", default=None,
+                        help="TOML configuration, - for standard input (default: the paper's values)")
 
 
 def config_from_args(args: argparse.Namespace) -> SimConfig:

@@ -33,7 +33,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", choices=("full", "rom"), default="full", help="aerodynamics of the tunnel node (default full)")
     p.add_argument("--rigs", default="default", help="rig names, comma separated: one tunnel node each, one DAQ for all")
     p.add_argument("--seed", type=int, default=1, help="seed of the first rig's turbulence and noise (default 1)")
-    p.add_argument("--config", default=None, metavar="FILE", help="configuration TOML for the nodes and the theory")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="configuration TOML for the nodes and the theory; - reads it from standard input")
     p.add_argument("--listen", action="append", default=None, metavar="EP",
                    help="endpoint for the tunnel node to listen on (default: a free loopback port)")
     p.add_argument("--no-theory", action="store_true", help="skip the theory comparison")
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     rigs = tuple(r.strip() for r in args.rigs.split(",") if r.strip())
     out_dir = Path(args.out) if args.out is not None else _default_out_dir(rigs, args.seed)
     opts = CampaignOptions(plan=plan, out_dir=out_dir, rigs=rigs, fast=not args.realtime, model=args.model,
-                           config=args.config, seed=args.seed, node_listen=args.listen, theory=not args.no_theory,
+                           config=cfg if args.config == "-" else args.config, seed=args.seed, node_listen=args.listen, theory=not args.no_theory,
                            replay=not args.no_replay, force=args.force, theory_flutter_model=args.model)
     n_dwells = len(plan.alphas_deg) * len(plan.speeds_mps)
     print(f"campaign: {len(plan.alphas_deg)} angle(s) x {len(plan.speeds_mps)} speed(s) = {n_dwells} dwells of "
