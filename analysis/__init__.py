@@ -6,7 +6,7 @@ line (:mod:`analysis.cli`, ``analysis calibrate | lco | flutter | report``) is a
 ==============================  ==========================================================================
 module                          concept
 ==============================  ==========================================================================
-inputs.recording                the input types: Signal, TunnelStateSeries, Event, Recording
+inputs.recording                the input types: Signal, TunnelStateSeries, Event, Recording (one run)
 inputs.daq_input                daq.recording.reader runs -> Recording
 calibration.factors             accelerometer sensitivity (piston), strain factor (static load), Calibration
 calibration.io                  the calibration file (JSON)
@@ -20,6 +20,100 @@ processing.onset                flutter onset per angle; subcritical zero-dampin
 report.pipeline                 the sweep analysis: dwells -> responses -> onset per angle
 report.theory                   the theory data set to overlay (tunnel-sim theory output)
 report.plots, report.document   the paper's figures (PNG) and the Markdown report
-cli                             ``analysis calibrate | lco | flutter | report`` (thin shell)
+data                            open_recording -> RecordingFile; every sample as a table, pandas, xarray, a file
+cli                             ``analysis calibrate | lco | flutter | report | export`` (thin shell)
 ==============================  ==========================================================================
+
+The names a user imports are exported here (``from analysis import open_recording, analyse_dwells``), see
+docs/API.md; they load on first use.
 """
+
+# Public names, loaded on first use (PEP 562): importing the package stays cheap.
+
+import importlib as _importlib
+from typing import TYPE_CHECKING as _TYPE_CHECKING, Any as _Any
+
+if _TYPE_CHECKING:
+    from analysis.data.opened import open_recording, RecordingFile
+    from analysis.inputs.recording import Recording, Signal, TunnelStateSeries, Event, AnalysisInputError
+    from analysis.calibration.factors import Calibration
+    from analysis.calibration.io import load_calibration, save_calibration
+    from analysis.calibration.records import calibrate_recording
+    from analysis.processing.segmentation import Dwell, find_dwells
+    from analysis.processing.spectra import amplitude_spectrum, welch_psd
+    from analysis.report.pipeline import AnalysisSettings, DwellResult, AngleResult, analyse_dwells, analyse_flutter
+    from analysis.report.theory import TheoryData, load_theory
+    from analysis.report.document import write_report
+    from analysis.data.samples import SampleTable, sample_table
+    from analysis.data.export import export_table
+
+_PUBLIC_MODULE_OF = {
+    "open_recording": "data.opened",
+    "RecordingFile": "data.opened",
+    "Recording": "inputs.recording",
+    "Signal": "inputs.recording",
+    "TunnelStateSeries": "inputs.recording",
+    "Event": "inputs.recording",
+    "AnalysisInputError": "inputs.recording",
+    "Calibration": "calibration.factors",
+    "load_calibration": "calibration.io",
+    "save_calibration": "calibration.io",
+    "calibrate_recording": "calibration.records",
+    "Dwell": "processing.segmentation",
+    "find_dwells": "processing.segmentation",
+    "amplitude_spectrum": "processing.spectra",
+    "welch_psd": "processing.spectra",
+    "AnalysisSettings": "report.pipeline",
+    "DwellResult": "report.pipeline",
+    "AngleResult": "report.pipeline",
+    "analyse_dwells": "report.pipeline",
+    "analyse_flutter": "report.pipeline",
+    "TheoryData": "report.theory",
+    "load_theory": "report.theory",
+    "write_report": "report.document",
+    "SampleTable": "data.samples",
+    "sample_table": "data.samples",
+    "export_table": "data.export",
+}
+
+__all__ = [
+    "open_recording",
+    "RecordingFile",
+    "Recording",
+    "Signal",
+    "TunnelStateSeries",
+    "Event",
+    "AnalysisInputError",
+    "Calibration",
+    "load_calibration",
+    "save_calibration",
+    "calibrate_recording",
+    "Dwell",
+    "find_dwells",
+    "amplitude_spectrum",
+    "welch_psd",
+    "AnalysisSettings",
+    "DwellResult",
+    "AngleResult",
+    "analyse_dwells",
+    "analyse_flutter",
+    "TheoryData",
+    "load_theory",
+    "write_report",
+    "SampleTable",
+    "sample_table",
+    "export_table",
+]
+
+
+def __getattr__(name: str) -> _Any:
+    module = _PUBLIC_MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(_importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

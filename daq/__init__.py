@@ -48,3 +48,51 @@ MOVED_MODULES: dict[str, str] = {
 """Old dotted paths of the flat layout -> their new rooms; importing an old path names the new one."""
 
 _install_moved(MOVED_MODULES)
+
+# Public names, loaded on first use (PEP 562): importing the package stays cheap.
+
+import importlib as _importlib
+from typing import TYPE_CHECKING as _TYPE_CHECKING, Any as _Any
+
+if _TYPE_CHECKING:
+    from daq.recording.reader import load_recording
+    from daq.recording.types import McapRecording, Run
+    from daq.recording.info import describe
+    from daq.recorder.recorder import Recorder
+    from daq.recorder.files import RecorderOptions
+    from daq.wire.session import open_session, zenoh_config
+
+_PUBLIC_MODULE_OF = {
+    "load_recording": "recording.reader",
+    "McapRecording": "recording.types",
+    "Run": "recording.types",
+    "describe": "recording.info",
+    "Recorder": "recorder.recorder",
+    "RecorderOptions": "recorder.files",
+    "open_session": "wire.session",
+    "zenoh_config": "wire.session",
+}
+
+__all__ = [
+    "load_recording",
+    "McapRecording",
+    "Run",
+    "describe",
+    "Recorder",
+    "RecorderOptions",
+    "open_session",
+    "zenoh_config",
+]
+
+
+def __getattr__(name: str) -> _Any:
+    module = _PUBLIC_MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(_importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

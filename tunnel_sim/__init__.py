@@ -48,3 +48,92 @@ MOVED_MODULES: dict[str, str] = {
 """Old dotted paths of the flat layout -> their new rooms; importing an old path names the new one."""
 
 _install_moved(MOVED_MODULES)
+
+# Public names, loaded on first use (PEP 562): importing the package stays cheap.
+
+import importlib as _importlib
+from typing import TYPE_CHECKING as _TYPE_CHECKING, Any as _Any
+
+if _TYPE_CHECKING:
+    from tunnel_sim.config import SimConfig, ConfigError
+    from tunnel_sim.config_toml import load_config, config_from_dict, config_to_dict, dump_toml
+    from tunnel_sim.aeroelastic.options.build import AeroelasticSetup, build_setup
+    from tunnel_sim.aeroelastic.model.roots import root_sweep, RootSweep
+    from tunnel_sim.aeroelastic.model.static import static_equilibrium
+    from tunnel_sim.aeroelastic.solvers.theory import flutter_record, FlutterRecord, theory_dataset
+    from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
+    from tunnel_sim.rig.simulation import RigSimulation
+    from tunnel_sim.node.node import TunnelNode
+    from tunnel_sim.node.commands import parse_script
+    from tunnel_sim.campaign.plan import CampaignPlan, QUICK_PLAN, PAPER_PLAN
+    from tunnel_sim.campaign.options import CampaignOptions, CampaignResult, CampaignError
+    from tunnel_sim.campaign.runner import run_campaign
+
+_PUBLIC_MODULE_OF = {
+    "SimConfig": "config",
+    "ConfigError": "config",
+    "load_config": "config_toml",
+    "config_from_dict": "config_toml",
+    "config_to_dict": "config_toml",
+    "dump_toml": "config_toml",
+    "AeroelasticSetup": "aeroelastic.options.build",
+    "build_setup": "aeroelastic.options.build",
+    "root_sweep": "aeroelastic.model.roots",
+    "RootSweep": "aeroelastic.model.roots",
+    "static_equilibrium": "aeroelastic.model.static",
+    "flutter_record": "aeroelastic.solvers.theory",
+    "FlutterRecord": "aeroelastic.solvers.theory",
+    "theory_dataset": "aeroelastic.solvers.theory",
+    "simulate_lco": "aeroelastic.solvers.lco",
+    "RigSimulation": "rig.simulation",
+    "TunnelNode": "node.node",
+    "parse_script": "node.commands",
+    "CampaignPlan": "campaign.plan",
+    "QUICK_PLAN": "campaign.plan",
+    "PAPER_PLAN": "campaign.plan",
+    "CampaignOptions": "campaign.options",
+    "CampaignResult": "campaign.options",
+    "CampaignError": "campaign.options",
+    "run_campaign": "campaign.runner",
+}
+
+__all__ = [
+    "SimConfig",
+    "ConfigError",
+    "load_config",
+    "config_from_dict",
+    "config_to_dict",
+    "dump_toml",
+    "AeroelasticSetup",
+    "build_setup",
+    "root_sweep",
+    "RootSweep",
+    "static_equilibrium",
+    "flutter_record",
+    "FlutterRecord",
+    "theory_dataset",
+    "simulate_lco",
+    "RigSimulation",
+    "TunnelNode",
+    "parse_script",
+    "CampaignPlan",
+    "QUICK_PLAN",
+    "PAPER_PLAN",
+    "CampaignOptions",
+    "CampaignResult",
+    "CampaignError",
+    "run_campaign",
+]
+
+
+def __getattr__(name: str) -> _Any:
+    module = _PUBLIC_MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(_importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
