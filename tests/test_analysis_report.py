@@ -10,6 +10,7 @@ import pytest
 from analysis.report import plots
 from analysis.inputs.recording import AnalysisInputError
 from analysis.report.theory import load_theory, theory_from_objects
+from daq.wire import strict_json
 
 
 def test_theory_records_found_in_nested_and_parallel_list_forms(tmp_path):
@@ -73,7 +74,7 @@ def test_reads_the_theory_json_of_tunnel_sim_theory(tmp_path):
     lco = [LcoRecord(0.0, u, amp, 0.0, 23.3, {"2": 0.01, "3": 0.02}, True, 0.0, "rom").to_dict()
            for u, amp in [(44.0, 0.8), (48.0, 1.6)]]
     lco.append(LcoRecord(0.0, 52.0, float("nan"), 0.0, float("nan"), {}, False, 0.0, "rom", "diverged").to_dict())
-    (tmp_path / "theory.json").write_text(json.dumps({"flutter": flutter, "lco": lco, "frequencies_hz": [7.5, 30.0]}))
+    (tmp_path / "theory.json").write_text(strict_json.dumps({"flutter": flutter, "lco": lco, "frequencies_hz": [7.5, 30.0]}))
     th = load_theory(tmp_path)
     assert [c.label for c in th.flutter] == ["full", "zero"]
     assert th.flutter_speed_at(2.0) == pytest.approx(46.0)  # the zero in-plane curve by default

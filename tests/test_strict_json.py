@@ -77,3 +77,43 @@ def test_dump_to_stream_is_strict(tmp_path):
     with path.open("w", encoding="utf-8") as fh:
         strict_json.dump({"g": [float("-inf"), 1.5]}, fh, indent=1)
     assert strict_loads(path.read_text(encoding="utf-8")) == {"g": [None, 1.5]}
+
+
+def test_a_key_twice_is_refused_naming_the_key():
+    from daq.wire.strict_json import DuplicateKeyError, loads
+
+    assert loads('{"a": 1, "b": {"c": 2}}') == {"a": 1, "b": {"c": 2}}
+    with pytest.raises(DuplicateKeyError, match="'speed_mps' appears twice"):
+        loads('[{"t_s": 0, "speed_mps": 30, "speed_mps": 40}]')
+    with pytest.raises(ValueError, match="NaN"):
+        loads('{"a": NaN}')
+
+
+def test_files_with_a_key_twice_are_refused_with_one_line(tmp_path, capsys):
+    import json as _json
+
+    from analysis.calibration.io import calibration_to_dict, load_calibration
+    from analysis.calibration.factors import Calibration
+    from analysis.inputs.recording import AnalysisInputError
+    from analysis.report.theory import load_theory
+    from tunnel_sim.node.commands import ScriptError, load_script
+
+    text = _json.dumps(calibration_to_dict(Calibration(0.9, 0.001, 0.3, 0.025, 1e-4, 0.05, 0.00239)), indent=1)
+    cal = tmp_path / "cal.json"
+    line = next(ln for ln in text.splitlines() if '"strain_baseline_v"' in ln)
+    cal.write_text(text.replace(line, line.rstrip(",") + ",\n" + line.rstrip(",") + ",", 1))  # the key, twice
+    with pytest.raises(AnalysisInputError, match="'strain_baseline_v' appears twice"):
+        load_calibration(cal)
+    theory = tmp_path / "theory.json"
+    theory.write_text('{"alpha_deg": 0, "flutter_speed_mps": 44.0, "flutter_speed_mps": 46.0}')
+    with pytest.raises(AnalysisInputError, match="'flutter_speed_mps' appears twice"):
+        load_theory(theory)
+    script = tmp_path / "script.json"
+    script.write_text('[{"t_s": 0, "action": "set_speed", "speed_mps": 30, "action": "start"}]')
+    with pytest.raises(ScriptError, match="'action' appears twice"):
+        load_script(script)
+    from analysis.cli import main
+
+    assert main(["lco", str(tmp_path / "x.mcap"), "--calibration", str(cal)]) == 2
+    err = capsys.readouterr().err
+    assert "appears twice" in err or "no such file" in err

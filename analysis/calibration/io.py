@@ -8,7 +8,6 @@ wrong types are reported with the field's name.
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +76,7 @@ def load_calibration(path: str | Path) -> Calibration:
     except OSError as exc:
         raise AnalysisInputError(f"{path}: cannot read calibration file: {exc.strerror}") from None
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
+        data = strict_json.loads(text)
+    except ValueError as exc:  # bad syntax, a key twice, NaN
         raise AnalysisInputError(f"{path}: not valid JSON: {exc}") from None
     return calibration_from_dict(data, str(path))

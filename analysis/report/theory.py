@@ -20,7 +20,6 @@ run) are left out.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np
 
 from analysis.inputs.aero_options import aero_options_from_toml
 from analysis.inputs.recording import AnalysisInputError
+from daq.wire import strict_json
 
 __all__ = ["FlutterCurve", "LcoCurve", "LcoTheoryAt", "TheoryData", "theory_from_objects", "load_theory"]
 
@@ -304,8 +304,8 @@ def load_theory(path: str | Path) -> TheoryData:
     docs = []
     for f in files:
         try:
-            docs.append(json.loads(f.read_text(encoding="utf-8")))
-        except (OSError, json.JSONDecodeError) as exc:
+            docs.append(strict_json.loads(f.read_text(encoding="utf-8")))
+        except (OSError, ValueError) as exc:  # unreadable, bad syntax, a key twice, NaN
             raise AnalysisInputError(f"{f}: cannot read theory JSON: {exc}") from None
     data = theory_from_objects(docs, tuple(str(f) for f in files))
     if not data.flutter and not data.lco:

@@ -63,6 +63,42 @@ def to_jsonable(obj: Any) -> Any:
     return obj  # anything else: json raises TypeError, as it should
 
 
+class DuplicateKeyError(ValueError):
+    """A JSON object holds a key twice (which value was meant is ambiguous); the message names the key."""
+
+
+def unique_object_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``object_pairs_hook`` for :func:`json.loads` that refuses an object holding a key twice.
+
+    Raises
+    ------
+    DuplicateKeyError
+        Naming the first repeated key.
+    """
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise DuplicateKeyError(f"the key {key!r} appears twice in one object")
+        out[key] = value
+    return out
+
+
+def _refuse_constant(token: str) -> Any:
+    raise ValueError(f"{token} is not JSON (RFC 8259)")
+
+
+def loads(text: str | bytes) -> Any:
+    """Strict ``json.loads``: no ``NaN``/``Infinity`` tokens, no key twice in an object.
+
+    Raises
+    ------
+    ValueError
+        :class:`json.JSONDecodeError` for bad syntax, :class:`DuplicateKeyError` naming a repeated key,
+        ``ValueError`` for a non-finite token.
+    """
+    return json.loads(text, object_pairs_hook=unique_object_pairs, parse_constant=_refuse_constant)
+
+
 def dumps(obj: Any, **kwargs: Any) -> str:
     """``json.dumps`` of :func:`to_jsonable` (obj) with ``allow_nan=False`` (keyword arguments passed on)."""
     kwargs["allow_nan"] = False

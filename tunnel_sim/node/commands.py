@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from daq import wire
+from daq.wire import strict_json
 from tunnel_sim.rig.simulation import CommandRefused, RigSimulation
 
 __all__ = ["COMMANDS", "MAX_COMMAND_BYTES", "MAX_COMMAND_NESTING", "MAX_ECHO_CHARS", "ScriptCommand", "ScriptError",
@@ -289,10 +290,11 @@ def load_script(path: str | Path) -> list[ScriptCommand]:
     stripped = text.strip()
     try:
         if stripped.startswith("["):
-            entries = json.loads(stripped)
+            entries = strict_json.loads(stripped)
         else:
-            entries = [json.loads(line) for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    except json.JSONDecodeError as exc:
+            entries = [strict_json.loads(line) for line in text.splitlines()
+                       if line.strip() and not line.lstrip().startswith("#")]
+    except (json.JSONDecodeError, strict_json.DuplicateKeyError) as exc:
         raise ScriptError(f"script {str(p)!r} is not valid JSON: {exc}") from None
     except RecursionError:
         raise ScriptError(f"script {str(p)!r} is nested too deeply to parse") from None
