@@ -1,4 +1,4 @@
-"""Calibration files: a :class:`~analysis.calibration.Calibration` as JSON, with a format tag and checks.
+"""Calibration files: a :class:`~analysis.calibration.factors.Calibration` as JSON, with a format tag and checks.
 
 The file is a JSON object ``{"format": "vwt-calibration", "version": 1, "calibration": {...}}`` whose inner
 object holds the :class:`Calibration` fields by name (SI units in the names). Unknown or missing fields and

@@ -1,4 +1,4 @@
-"""Adapter from the DAQ's reader (:mod:`daq.recording.reader`) to the analysis' :class:`~analysis.recording.Recording`.
+"""Adapter from the DAQ's reader (:mod:`daq.recording.reader`) to the analysis' :class:`~analysis.inputs.recording.Recording`.
 
 The only module of the analysis that knows the recording format. It takes what a real DAQ recorded: the
 ``accelerometer`` and ``strain`` channels, the tunnel state, the events and the run description (the

@@ -297,7 +297,7 @@ def response_metrics(
     Parameters
     ----------
     displacement_m : ndarray, shape (n,)
-        Tip displacement (dynamic part, e.g. from :func:`analysis.conditioning.velocity_to_displacement`), m.
+        Tip displacement (dynamic part, e.g. from :func:`analysis.processing.conditioning.velocity_to_displacement`), m.
     sample_rate_hz : float
         Sample rate, Hz.
     thickness_m : float

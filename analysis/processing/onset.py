@@ -8,14 +8,14 @@ buffeting dwells is not an onset; the top dwell of a sweep confirms itself). The
 last non-LCO dwell below it and it; the reported uncertainty combines, in quadrature, half that bracket (the
 speed step) and the RMS speed fluctuation of the turbulence at the onset dwell (``intensity * U``, or the
 measured speed scatter). The onset frequency is the LCO frequency at the onset dwell. When the onset dwell
-or a confirming dwell is still growing (:func:`analysis.lco.envelope_trend`), the onset says so
+or a confirming dwell is still growing (:func:`analysis.processing.lco.envelope_trend`), the onset says so
 (``growing_speeds_mps``): a growing LCO is an LCO, but its amplitude and frequency are not yet the limit
 cycle's.
 
 Subcritical estimate (beyond the paper; flight flutter testing practice)
 ------------------------------------------------------------------------
 Below flutter, the damping ratio of the critical mode, measured from the turbulence-excited response at each
-dwell (:func:`analysis.damping.mode_damping`), falls with speed. A straight line ``zeta = a + b U`` is fitted
+dwell (:func:`analysis.processing.damping.mode_damping`), falls with speed. A straight line ``zeta = a + b U`` is fitted
 (least squares) to the last ``n_fit`` subcritical dwells (those nearest flutter, where the trend is closest to
 linear) and extrapolated to ``zeta = 0``: ``U_0 = -a / b``, with a standard uncertainty from the fit's
 covariance by the delta method. A line through a damping trend that really bends down near flutter (hard

@@ -1,11 +1,11 @@
 """The test procedure's analysis of a sweep: dwells -> per-dwell response -> onset per angle.
 
-Pure: takes a :class:`~analysis.recording.Recording` and a :class:`~analysis.calibration.Calibration`,
+Pure: takes a :class:`~analysis.inputs.recording.Recording` and a :class:`~analysis.calibration.factors.Calibration`,
 returns dataclasses; no file I/O (the CLI does that).
 
 Per dwell: the accelerometer volts over the dwell plus a margin on each side
-(:func:`analysis.conditioning.integration_margin_s`) are converted to velocity and integrated to
-displacement, then cropped to the dwell; :func:`analysis.lco.response_metrics` gives amplitude, frequency,
+(:func:`analysis.processing.conditioning.integration_margin_s`) are converted to velocity and integrated to
+displacement, then cropped to the dwell; :func:`analysis.processing.lco.response_metrics` gives amplitude, frequency,
 harmonics and the decision. The static tip deflection is the calibrated strain over the dwell minus the
 baseline: the mean of the run's own wind-off readings, interpolated linearly in time between the wind-off
 segments before and after the dwell (the bridge drifts), or the one available, or the calibration's baseline

@@ -4,7 +4,7 @@ Every generator is pure and seeded (a :class:`numpy.random.Generator` is passed 
 oscillator driven by white noise (turbulence buffeting with a known damping), multi-harmonic LCO
 displacements with their exact velocities, the accelerometer chain (first-order AC coupling, white noise,
 quantisation) and the strain chain (bridge volts, noise, random-walk drift), and a whole sweep as a
-:class:`~analysis.recording.Recording`.
+:class:`~analysis.inputs.recording.Recording`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Write a synthetic :class:`~analysis.recording.Recording` as a wire-schema MCAP file (tests, benchmark).
+"""Write a synthetic :class:`~analysis.inputs.recording.Recording` as a wire-schema MCAP file (tests, benchmark).
 
 The messages are those of :mod:`daq.wire` (SensorBlock of 200 samples, TunnelState, Event, RunInfo with the
 configuration TOML), written through the DAQ's own offline recorder (:class:`daq.recorder.recorder.Recorder` with

@@ -36,7 +36,7 @@ class MonitorOptions:
     ----------
     rig : str or None
         The rig to follow (None: every rig).
-    calibration : analysis.calibration.Calibration or None
+    calibration : analysis.calibration.factors.Calibration or None
         Adds the channels in physical units.
     exaggeration, mesh_rate_hz, mesh_divisions
         The drawn plate, as for ``daq replay``.

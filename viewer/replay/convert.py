@@ -73,7 +73,7 @@ class ReplayOptions:
         for the default (:func:`viewer.replay.plate.default_display_divisions`: half the structural mesh's).
     lattice : bool
         Also draw the vortex-lattice plate panels.
-    calibration : analysis.calibration.Calibration or None
+    calibration : analysis.calibration.factors.Calibration or None
         Adds the channels in physical units.
     run_id : str or None
         Run to convert; ``None``: the first run of the recording (others are reported, not converted).

@@ -306,7 +306,7 @@ class SeqTracker:
 
 
 def physical_values(name: str, values_v: np.ndarray, cal) -> np.ndarray:
-    """A sensor channel in physical units from its volts and an ``analysis.calibration.Calibration``.
+    """A sensor channel in physical units from its volts and an ``analysis.calibration.factors.Calibration``.
 
     ``accelerometer``: V / sensitivity (m/s); ``strain``: factor * (V - baseline) (m).
     """
@@ -333,7 +333,7 @@ class RunLogger:
     rec : rerun.RecordingStream
     summary : ReplaySummary
         Filled as messages are handled (samples counted when sent, by :meth:`flush`).
-    calibration : analysis.calibration.Calibration or None
+    calibration : analysis.calibration.factors.Calibration or None
         Adds the channels in physical units.
     flush_samples : int
         Buffered samples per entity at which a column is sent without waiting for :meth:`flush`.
