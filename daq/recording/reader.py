@@ -1,4 +1,8 @@
-"""Loading a recording into numpy arrays, per run and per channel (what the analysis reads).
+"""Loading a recording into numpy arrays, per run and per channel: the decoding layer.
+
+Users open recordings with :func:`analysis.open_recording` (one object: runs, channels, dwells, events, the
+recorded configuration, ``to_pandas()`` / ``to_xarray()``), which is built on this module; the DAQ's own tools
+(``daq info``, ``daq replay``) and whoever needs the raw blocks or the simulator's truth use it directly.
 
 ``load_recording(path)`` reads a recording (the file and, by default, its numbered segments
 ``<stem>.001<suffix>``...), decodes every message with the project's schema classes (:mod:`daq.wire`) and
