@@ -103,3 +103,20 @@ def test_onset_figure_shows_the_bracket_of_one_speed_step(sweep):
     fig = plots.plot_flutter_frequency(od)
     (line,) = [ln for ln in fig.axes[0].get_lines() if ln.get_label().startswith("experiment")]
     np.testing.assert_allclose(line.get_ydata(), od.onset_frequency_hz, atol=1e-9)
+
+
+def test_lco_points_separate_the_limit_cycles_from_the_buffeting(sweep):
+    from analysis.report.figure_data import lco_points
+
+    _, _, angles = sweep
+    (p,) = lco_points(angles).values()
+    np.testing.assert_allclose(p.speed_mps, [44.0, 46.0, 48.0])
+    np.testing.assert_allclose(p.amplitude_over_h, [_amplitude_over_h(u) for u in p.speed_mps], rtol=0.02)
+    assert np.all(p.spread_over_h < 0.1 * p.amplitude_over_h)  # a steady sinusoid barely varies
+    np.testing.assert_allclose(p.buffet_speed_mps, [40.0, 42.0])
+    np.testing.assert_allclose(p.buffet_frequency_hz, [27.0, 27.0], atol=0.5)  # the buffeting mode
+    fig = plots.plot_lco_amplitude({0.0: (p.speed_mps, p.amplitude_over_h)}, (), "accelerometer",
+                                   spread={0.0: p.spread_over_h},
+                                   buffeting={0.0: (p.buffet_speed_mps, p.buffet_amplitude_over_h)})
+    crosses = [ln for ln in fig.axes[0].get_lines() if (ln.get_label() or "").startswith("no LCO")]
+    assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [40.0, 42.0]

@@ -27,7 +27,8 @@ from analysis.calibration.factors import Calibration
 from analysis.report.pipeline import AngleResult, DwellResult
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import Recording
-from analysis.report.figure_data import dwell_series, dwells_nearest, normalised_amplitude_data, onset_data
+from analysis.report.figure_data import (dwell_series, dwells_nearest, lco_points, normalised_amplitude_data,
+                                         onset_data)
 from analysis.report.theory import TheoryData
 
 __all__ = ["FigureData", "figure_data", "lco_comparison_rows", "write_report"]
@@ -179,10 +180,16 @@ def write_report(
     theory_note = ("" if same_point else
                    " The theory was not evaluated at the accelerometer (run `tunnel-sim theory --point accelerometer`):"
                    " no theory curve is drawn, rather than one at another point.")
-    save(plots.plot_lco_amplitude(fd.lco_amplitude, theory_acc, "accelerometer", fd.lco_growing),
+    pts = lco_points(angles)
+    spread = {a: p.spread_over_h for a, p in pts.items()}
+    buffet_amp = {a: (p.buffet_speed_mps, p.buffet_amplitude_over_h) for a, p in pts.items()}
+    save(plots.plot_lco_amplitude(fd.lco_amplitude, theory_acc, "accelerometer", fd.lco_growing, spread=spread,
+                                  buffeting=buffet_amp),
          "fig17_lco_amplitude.png",
          f"LCO amplitude / h at the accelerometer {acc_text} versus speed per angle, measured and theory at the "
-         f"same point (cf. Figs. 16, 17). Ringed: dwells still growing.{theory_note}")
+         "same point (cf. Figs. 16, 17). Bars: +/- one standard deviation of the limit cycle's envelope over the "
+         "dwell (how much it varied, not the uncertainty of the mean). Grey crosses: dwells without an LCO "
+         f"(buffeting; their median half peak-to-peak, a random response). Ringed: dwells still growing.{theory_note}")
     tip_est = _tip_estimates(angles, theory)
     save(plots.plot_lco_amplitude(tip_est, theory.lco if same_point else [], "tip", None,
                                   "model-based tip estimate", "theory"),
@@ -198,9 +205,11 @@ def write_report(
          "(the first LCO dwell, up to one speed step above the flutter speed), the paper's normalisation."
          + ("" if any(s.model_flutter_speed_mps for s in norm) else
             " No theory flutter speed was given (--theory DIR): only the onset-normalised curve is drawn."))
-    save(plots.plot_lco_frequency(fd.lco_frequency, theory_acc, "accelerometer", fd.lco_growing),
+    save(plots.plot_lco_frequency(fd.lco_frequency, theory_acc, "accelerometer", fd.lco_growing,
+                                  {a: (p.buffet_speed_mps, p.buffet_frequency_hz) for a, p in pts.items()}),
          "fig20_lco_frequency.png",
-         "LCO frequency at the accelerometer versus speed per angle, theory at the same point (cf. Figs. 19, 20).")
+         "LCO frequency at the accelerometer versus speed per angle, theory at the same point (cf. Figs. 19, 20). "
+         "Grey crosses: the dominant frequency of the dwells without an LCO (the buffeting critical mode).")
     od = onset_data(angles)
     save(plots.plot_flutter_speed(od, theory.flutter), "fig10_flutter_speed.png",
          "Flutter speed versus angle (cf. Fig. 10). Experiment: the first confirmed LCO dwell, its bar down to the "

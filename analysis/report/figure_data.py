@@ -12,6 +12,8 @@ dwell_series                    deflection / h at the accelerometer versus time;
 normalised_amplitude_data       LCO amplitude / h versus U over the model's flutter speed     Fig. 18
                                 (both sides), and the experiment over its own onset
 onset_data                      the onset bracket (last stable dwell .. first LCO dwell)      Figs. 10, 11
+lco_points                      per angle the LCO dwells (amplitude, its spread over the       Figs. 16, 17,
+                                dwell, frequency) and the buffeting dwells beside them        19, 20
 ==============================  ===========================================================  ==============
 """
 
@@ -38,6 +40,8 @@ __all__ = [
     "normalised_amplitude_data",
     "OnsetData",
     "onset_data",
+    "LcoPoints",
+    "lco_points",
 ]
 
 SPECTRUM_ZERO_PAD = 8
@@ -266,3 +270,51 @@ def onset_data(angles: Sequence[AngleResult]) -> OnsetData:
         np.array([_f(a.subcritical.speed_mps) for a in angles]),
         np.array([_f(a.subcritical.speed_uncertainty_mps) for a in angles]),
     )
+
+
+@dataclass(frozen=True)
+class LcoPoints:
+    """Figs. 16-17 and 19-20 for one angle: the LCO dwells and, apart, the dwells without an LCO.
+
+    Attributes
+    ----------
+    speed_mps, amplitude_over_h, frequency_hz : ndarray, shape (n,)
+        The LCO dwells: set speed, amplitude at the accelerometer / h (median per-cycle half peak-to-peak),
+        LCO frequency, Hz.
+    spread_over_h : ndarray, shape (n,)
+        One standard deviation of the fundamental's envelope over the dwell / h (amplitude x envelope CV): how
+        much the limit cycle's amplitude varied during the dwell, not the uncertainty of its mean.
+    growing : ndarray of bool, shape (n,)
+    buffet_speed_mps, buffet_amplitude_over_h, buffet_frequency_hz : ndarray, shape (m,)
+        The dwells without an LCO (turbulence buffeting): their median half peak-to-peak / h and dominant
+        frequency, Hz; a random response, not a limit cycle.
+    """
+
+    speed_mps: np.ndarray
+    amplitude_over_h: np.ndarray
+    frequency_hz: np.ndarray
+    spread_over_h: np.ndarray
+    growing: np.ndarray
+    buffet_speed_mps: np.ndarray
+    buffet_amplitude_over_h: np.ndarray
+    buffet_frequency_hz: np.ndarray
+
+
+def lco_points(angles: Sequence[AngleResult]) -> dict[float, LcoPoints]:
+    """Per angle (deg), the LCO dwells and the buffeting dwells (:class:`LcoPoints`), sorted by speed."""
+    out = {}
+    for a in angles:
+        lco = [r for r in a.dwells if r.metrics.is_lco]
+        other = [r for r in a.dwells if not r.metrics.is_lco]
+
+        def arr(rows: Sequence[DwellResult], f) -> np.ndarray:
+            return np.array([f(r) for r in rows], dtype=float)
+
+        out[a.alpha_deg] = LcoPoints(
+            arr(lco, lambda r: r.dwell.speed_set_mps), arr(lco, lambda r: r.metrics.amplitude_over_h),
+            arr(lco, lambda r: r.metrics.frequency_hz),
+            arr(lco, lambda r: r.metrics.amplitude_over_h * r.metrics.envelope_cv),
+            np.array([r.metrics.envelope_trend == "growing" for r in lco], dtype=bool),
+            arr(other, lambda r: r.dwell.speed_set_mps), arr(other, lambda r: r.metrics.amplitude_over_h),
+            arr(other, lambda r: r.metrics.frequency_hz))
+    return out

@@ -155,15 +155,31 @@ def _theory_lco(ax, curves: Sequence[LcoCurve], field: str, normalise: Mapping[f
                 label=f"{label}, alpha = {c.alpha_deg:g} deg")
 
 
+def _buffeting(ax, buffeting: Mapping[float, tuple[np.ndarray, np.ndarray]] | None, what: str) -> None:
+    """The dwells without an LCO, as small grey crosses (one legend entry)."""
+    labelled = False
+    for alpha in sorted(buffeting or {}):
+        x, y = (buffeting or {})[alpha]
+        if np.size(x):
+            ax.plot(x, y, "x", color="0.45", ms=6, label=None if labelled else f"no LCO (buffeting): {what}")
+            labelled = True
+
+
 def plot_lco_amplitude(data: Mapping[float, tuple[np.ndarray, np.ndarray]], theory: Sequence[LcoCurve] = (),
                        where: str = "tip", growing: Mapping[float, np.ndarray] | None = None,
-                       experiment_label: str = "experiment", theory_label: str = "theory") -> Figure:
+                       experiment_label: str = "experiment", theory_label: str = "theory",
+                       spread: Mapping[float, np.ndarray] | None = None,
+                       buffeting: Mapping[float, tuple[np.ndarray, np.ndarray]] | None = None) -> Figure:
     """LCO amplitude / h versus speed per angle (Figs. 16, 17): ``{alpha: (speeds_mps, amplitude_over_h)}``.
 
-    ``where`` names the point both sides are taken at (title and axis); ``growing`` flags dwells still growing.
+    ``where`` names the point both sides are taken at (title and axis); ``growing`` flags dwells still growing;
+    ``spread`` ({alpha: (n,)}) draws bars of +/- one standard deviation of the envelope over the dwell (the
+    legend says so); ``buffeting`` ({alpha: (speeds, amplitude)}) the dwells without an LCO, apart.
     """
     fig, ax = _figure()
-    _per_alpha(ax, data, growing=growing, label=experiment_label)
+    _per_alpha(ax, data, yerr=spread, growing=growing,
+               label=experiment_label + (" (bar: +/- 1 std of the envelope over the dwell)" if spread else ""))
+    _buffeting(ax, buffeting, "median half peak-to-peak of the random response")
     _theory_lco(ax, theory, "amplitude_over_h", label=theory_label)
     ax.set_xlabel("flow speed U (m/s)")
     ax.set_ylabel(f"LCO amplitude at the {where} / h (half peak-to-peak)")
@@ -207,10 +223,13 @@ def plot_normalised_amplitude(series: Sequence[NormalisedSeries], where: str = "
 
 
 def plot_lco_frequency(data: Mapping[float, tuple[np.ndarray, np.ndarray]], theory: Sequence[LcoCurve] = (),
-                       where: str = "tip", growing: Mapping[float, np.ndarray] | None = None) -> Figure:
-    """LCO frequency versus speed per angle (Figs. 19, 20): ``{alpha: (speeds_mps, frequency_hz)}``."""
+                       where: str = "tip", growing: Mapping[float, np.ndarray] | None = None,
+                       buffeting: Mapping[float, tuple[np.ndarray, np.ndarray]] | None = None) -> Figure:
+    """LCO frequency versus speed per angle (Figs. 19, 20): ``{alpha: (speeds_mps, frequency_hz)}``;
+    ``buffeting``: the dwells without an LCO (their dominant frequency), apart."""
     fig, ax = _figure()
     _per_alpha(ax, data, growing=growing)
+    _buffeting(ax, buffeting, "dominant frequency of the random response")
     _theory_lco(ax, [c for c in theory if np.any(np.isfinite(c.frequency_hz))], "frequency_hz")
     ax.set_xlabel("flow speed U (m/s)")
     ax.set_ylabel(f"LCO frequency at the {where} (Hz)")
