@@ -299,20 +299,26 @@ def write_report(
     h = dwells[0].thickness_m if dwells else math.nan
     lines += ["## Flutter onset per angle", "",
               f"Plate thickness h = {h * 1e3:.3g} mm. Onset: the lowest speed with an LCO confirmed by the next dwell; "
-              "uncertainty: half the step to the last non-LCO dwell and the turbulence's speed RMS in quadrature. "
+              "the flutter speed lies between the last stable dwell and it (one speed step: the sweep's resolution), "
+              "so the onset reads up to one step high. +/-: half that step and the turbulence's speed RMS in "
+              "quadrature. "
               "Subcritical: critical-mode damping from the turbulence response, straight line to zero damping. "
               "Growing dwells used: the onset's LCO dwells whose envelope was still growing (an LCO, not yet "
               f"settled). Theory flutter speed: {theory.flutter_model or 'unstated'} aerodynamics, zero in-plane "
               "restraint.", "",
-              "| alpha (deg) | onset speed (m/s) | +/- (m/s) | last stable (m/s) | onset frequency (Hz) | "
+              "| alpha (deg) | onset: first LCO dwell (m/s) | +/- (m/s) | last stable (m/s) | flutter speed within (m/s) "
+              "| onset frequency (Hz) | "
               "subcritical estimate (m/s) | theory flutter speed (m/s) | theory flutter frequency (Hz) | "
               "growing dwells used |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for a in angles:
         o, s = a.onset, a.subcritical
         grown = ", ".join(f"{u:g}" for u in o.growing_speeds_mps) + " m/s" if o.used_growing_dwells else "none"
+        bracket = (f"{_fmt(o.last_stable_speed_mps)} .. {_fmt(o.onset_speed_mps)}"
+                   if o.onset_speed_mps is not None and o.last_stable_speed_mps is not None else
+                   (f"<= {_fmt(o.onset_speed_mps)}" if o.onset_speed_mps is not None else "-"))
         lines.append(f"| {a.alpha_deg:g} | {_fmt(o.onset_speed_mps)} | {_fmt(o.speed_uncertainty_mps, 2)} | "
-                     f"{_fmt(o.last_stable_speed_mps)} | {_fmt(o.onset_frequency_hz)} | {_fmt(s.speed_mps)} | "
+                     f"{_fmt(o.last_stable_speed_mps)} | {bracket} | {_fmt(o.onset_frequency_hz)} | {_fmt(s.speed_mps)} | "
                      f"{_fmt(theory.flutter_speed_at(a.alpha_deg))} | {_fmt(_flutter_frequency_at(theory, a.alpha_deg))} | "
                      f"{grown} |")
     lines += ["", "## Dwells", "",
