@@ -51,8 +51,9 @@ _install_moved(MOVED_MODULES)
 
 # Public names, loaded on first use (PEP 562): importing the package stays cheap.
 
-import importlib as _importlib
-from typing import TYPE_CHECKING as _TYPE_CHECKING, Any as _Any
+from typing import TYPE_CHECKING as _TYPE_CHECKING
+
+from daq._lazy import lazy_face as _lazy_face
 
 if _TYPE_CHECKING:
     from tunnel_sim.config import SimConfig, ConfigError
@@ -126,14 +127,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> _Any:
-    module = _PUBLIC_MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(_importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy_face(globals(), _PUBLIC_MODULE_OF)
