@@ -159,3 +159,26 @@ def test_export_refuses_bad_inputs_with_one_line(tmp_path, capsys):
     assert analysis_main(["export", str(REC), "--format", "csv", "--out", str(tmp_path / "no" / "x.csv")]) == 2
     err = capsys.readouterr().err
     assert "no such file" in err and "no such directory" in err and "Traceback" not in err
+
+
+def test_several_runs_are_stacked_with_their_run_ids_and_their_own_dwells():
+    from dataclasses import replace
+
+    from analysis.data.opened import RecordingFile
+    from analysis.data.samples import sample_table
+    from tests.support.synthetic import DwellSpec, synthetic_sweep
+
+    a = replace(synthetic_sweep(np.random.default_rng(1), [DwellSpec(30.0, 0.0, duration_s=20.0)]), run_id="run-a")
+    b = replace(synthetic_sweep(np.random.default_rng(2), [DwellSpec(34.0, 1.0, duration_s=20.0),
+                                                           DwellSpec(36.0, 1.0, duration_s=20.0)]), run_id="run-b")
+    rec = RecordingFile(Path("two-runs.mcap"), (a, b))
+    table = rec.table()
+    n_a, n_b = a.accelerometer_v.values.size, b.accelerometer_v.values.size
+    assert table.n_rows == n_a + n_b and table.attrs["run_ids"] == ["run-a", "run-b"]
+    run = table.columns["run_id"]
+    assert np.all(run[:n_a] == "run-a") and np.all(run[n_a:] == "run-b")
+    dwell = table.columns["dwell"]
+    assert set(dwell[:n_a]) == {-1, 0} and set(dwell[n_a:]) == {-1, 0, 1}  # each run counts its own dwells
+    assert np.all(table.columns["speed_set_mps"][n_a:][dwell[n_a:] == 1] == 36.0)
+    np.testing.assert_array_equal(table.columns["strain_v"][n_a:], sample_table(b).columns["strain_v"])
+    assert [rid for rid, _ in rec.dwells()] == ["run-a", "run-b", "run-b"]
