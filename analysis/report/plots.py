@@ -244,6 +244,16 @@ def _theory_vs_alpha(ax, theory: Sequence[FlutterCurve], field: str) -> None:
                 label=f"theory (linear flutter), in-plane {c.label}")
 
 
+def _alpha_axis(ax, alpha_deg: np.ndarray) -> None:
+    """The angle axis in degrees, at least one degree wide (a single angle is not drawn on a 0.1 deg axis), and the
+    legend below the axes, where it hides no point."""
+    a = np.asarray(alpha_deg, dtype=float)
+    if a.size and float(np.ptp(a)) < 1.0:
+        ax.set_xlim(float(a.min()) - 0.5, float(a.max()) + 0.5)
+    ax.set_xlabel("steady angle of attack alpha (deg)")
+    _legend(ax, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1)
+
+
 def plot_flutter_speed(data: OnsetData, theory: Sequence[FlutterCurve] = ()) -> Figure:
     """Flutter speed versus angle (Fig. 10): the sweep's onset as the bracket it resolves, and the theory.
 
@@ -263,10 +273,9 @@ def plot_flutter_speed(data: OnsetData, theory: Sequence[FlutterCurve] = ()) -> 
         ax.errorbar(data.alpha_deg[sub], data.subcritical_mps[sub], yerr=err[sub], fmt="x:", capsize=3,
                     label="subcritical damping extrapolation (+/- 1 standard uncertainty)")
     _theory_vs_alpha(ax, theory, "speed_mps")
-    ax.set_xlabel("steady angle of attack alpha (deg)")
     ax.set_ylabel("flutter speed (m/s)")
     ax.set_title("Flutter velocity versus steady angle of attack", fontsize=9)
-    _legend(ax, fontsize=7)
+    _alpha_axis(ax, data.alpha_deg)
     return fig
 
 
@@ -277,10 +286,9 @@ def plot_flutter_frequency(data: OnsetData, theory: Sequence[FlutterCurve] = (),
     ax.plot(data.alpha_deg[ok], data.onset_frequency_hz[ok], "o-", mfc="none",
             label=f"experiment: LCO frequency at the first LCO dwell, at the {where}")
     _theory_vs_alpha(ax, [c for c in theory if np.any(np.isfinite(c.frequency_hz))], "frequency_hz")
-    ax.set_xlabel("steady angle of attack alpha (deg)")
     ax.set_ylabel("flutter frequency (Hz)")
     ax.set_title("Flutter frequency versus steady angle of attack", fontsize=9)
-    _legend(ax, fontsize=7)
+    _alpha_axis(ax, data.alpha_deg)
     return fig
 
 
