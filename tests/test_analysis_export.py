@@ -182,3 +182,16 @@ def test_several_runs_are_stacked_with_their_run_ids_and_their_own_dwells():
     assert np.all(table.columns["speed_set_mps"][n_a:][dwell[n_a:] == 1] == 36.0)
     np.testing.assert_array_equal(table.columns["strain_v"][n_a:], sample_table(b).columns["strain_v"])
     assert [rid for rid, _ in rec.dwells()] == ["run-a", "run-b", "run-b"]
+
+
+def test_opening_what_is_not_a_recording_is_one_classed_error(tmp_path):
+    from analysis import AnalysisInputError
+
+    with pytest.raises(AnalysisInputError, match="no such file"):
+        open_recording(tmp_path / "missing.mcap")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    with pytest.raises(AnalysisInputError, match="junk.mcap"):
+        open_recording(junk)
+    with pytest.raises(AnalysisInputError, match="rig"):
+        open_recording(REC, rig="no-such-rig")
