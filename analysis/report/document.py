@@ -174,7 +174,7 @@ def write_report(
         save(plots.plot_spectra(sp, speed), "fig15_fft.png",
              f"Amplitude spectrum of the deflection / h at the accelerometer at {speed:.1f} m/s over the whole dwell "
              "(Hann, coherent gain corrected: a sinusoid of amplitude A h peaks at A; zero-padded 8 times, so a "
-             "tone between bins loses under 0.1 %). The tick at the peak is the dwell's time-domain cycle "
+             "tone between bins loses at most 0.25 %). The tick at the peak is the dwell's time-domain cycle "
              "amplitude: where the peak is lower, the limit cycle's amplitude and frequency wandered during the "
              f"dwell and its line is spread over several bins ({peaks}). Cf. Figs. 13, 15.")
     theory_note = ("" if same_point else

@@ -46,7 +46,7 @@ __all__ = [
 
 SPECTRUM_ZERO_PAD = 8
 """Zero padding of the figure's FFT: the bins are 1/8 of the resolution apart, so a tone between bins loses
-under 0.1 % to scalloping (Hann)."""
+at most 0.25 % to scalloping (Hann, a sixteenth of a bin off)."""
 
 
 @dataclass(frozen=True)
