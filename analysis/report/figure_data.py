@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 SPECTRUM_ZERO_PAD = 8
-"""Zero padding of the figure's FFT: the bins are 1/8 of the resolution apart, so a tone between bins loses
+"""Zero padding of the figure's FFT: its bins are 1/8 of the unpadded spacing (fs / n) apart, so a tone between bins loses
 at most 0.25 % to scalloping (Hann, a sixteenth of a bin off)."""
 
 
