@@ -10,6 +10,7 @@ import pytest
 from analysis.report import plots
 from analysis.inputs.recording import AnalysisInputError
 from analysis.report.theory import load_theory, theory_from_objects
+from daq.wire import strict_json
 
 
 def test_theory_records_found_in_nested_and_parallel_list_forms(tmp_path):
@@ -51,7 +52,12 @@ def test_figures_carry_the_data_they_were_given():
     colours = {tuple(np.round(line.get_ydata(), 6)): line.get_color() for line in ax.get_lines()}
     assert colours[(0.7, 1.6)] == colours[(0.6, 1.8)]
     assert plots.marker_for(0.0) == "o" and plots.marker_for(3.0) == "^" and plots.marker_for(4.0) == "*"
-    fig = plots.plot_flutter_speed(np.array([0.0, 3.0]), np.array([44.0, np.nan]), np.array([1.0, np.nan]))
+    from analysis.report.figure_data import OnsetData
+
+    nan = np.nan
+    fig = plots.plot_flutter_speed(OnsetData(np.array([0.0, 3.0]), np.array([44.0, nan]), np.array([42.0, nan]),
+                                             np.array([1.0, nan]), np.array([23.0, nan]), np.array([nan, nan]),
+                                             np.array([nan, nan])))
     drawn = [(tuple(ln.get_xdata()), tuple(ln.get_ydata())) for ln in fig.axes[0].get_lines()]
     assert ((0.0,), (44.0,)) in drawn
     # the angle without an onset is left out, not drawn as 0 or NaN
@@ -68,7 +74,7 @@ def test_reads_the_theory_json_of_tunnel_sim_theory(tmp_path):
     lco = [LcoRecord(0.0, u, amp, 0.0, 23.3, {"2": 0.01, "3": 0.02}, True, 0.0, "rom").to_dict()
            for u, amp in [(44.0, 0.8), (48.0, 1.6)]]
     lco.append(LcoRecord(0.0, 52.0, float("nan"), 0.0, float("nan"), {}, False, 0.0, "rom", "diverged").to_dict())
-    (tmp_path / "theory.json").write_text(json.dumps({"flutter": flutter, "lco": lco, "frequencies_hz": [7.5, 30.0]}))
+    (tmp_path / "theory.json").write_text(strict_json.dumps({"flutter": flutter, "lco": lco, "frequencies_hz": [7.5, 30.0]}))
     th = load_theory(tmp_path)
     assert [c.label for c in th.flutter] == ["full", "zero"]
     assert th.flutter_speed_at(2.0) == pytest.approx(46.0)  # the zero in-plane curve by default

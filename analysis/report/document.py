@@ -24,10 +24,11 @@ import numpy as np
 
 from analysis.report import plots
 from analysis.calibration.factors import Calibration
-from analysis.report.pipeline import AngleResult, DwellResult, dwell_displacement
+from analysis.report.pipeline import AngleResult, DwellResult
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import Recording
-from analysis.processing.spectra import amplitude_spectrum
+from analysis.report.figure_data import (dwell_series, dwells_nearest, lco_points, normalised_amplitude_data,
+                                         onset_data)
 from analysis.report.theory import TheoryData
 
 __all__ = ["FigureData", "figure_data", "lco_comparison_rows", "write_report"]
@@ -80,37 +81,6 @@ def _fmt(x: float | None, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
     return f"{x:.{digits}g}"
-
-
-def _time_history_series(
-    dwells: Sequence[DwellResult], recordings: Sequence[Recording], calibration: Calibration, target_mps: float,
-    highpass_hz: float,
-) -> tuple[float, list, list, float | None]:
-    """Per angle, the dwell nearest ``target_mps``: deflection / h over time and its FFT amplitude."""
-    by_source = {r.source: r for r in recordings}
-    best: dict[float, DwellResult] = {}
-    for r in dwells:
-        a = round(r.dwell.alpha_deg, 3)
-        if a not in best or abs(r.dwell.speed_set_mps - target_mps) < abs(best[a].dwell.speed_set_mps - target_mps):
-            best[a] = r
-    if not best:
-        return target_mps, [], [], None
-    speed = max(best.values(), key=lambda r: -abs(r.dwell.speed_set_mps - target_mps)).dwell.speed_set_mps
-    th, sp = [], []
-    resolution = None
-    for a in sorted(best):
-        r = best[a]
-        rec = by_source.get(r.source)
-        if rec is None:
-            continue
-        t, disp, fs = dwell_displacement(rec, calibration, r.dwell.start_s, r.dwell.end_s, highpass_hz)
-        static = r.static_tip_deflection_over_h if math.isfinite(r.static_tip_deflection_over_h) else 0.0
-        label = f"alpha = {a:g} deg, {r.dwell.speed_set_mps:.1f} m/s"
-        th.append((label, t, disp / r.thickness_m + static))
-        spec = amplitude_spectrum(disp / r.thickness_m, fs, zero_pad_factor=2)
-        resolution = spec.enbw_hz
-        sp.append((label, spec.frequencies_hz, spec.values))
-    return speed, th, sp, resolution
 
 
 def _tip_estimates(angles: Sequence[AngleResult], theory: TheoryData) -> dict[float, tuple[np.ndarray, np.ndarray]]:
@@ -189,21 +159,37 @@ def write_report(
     rec_models = sorted({r.aero_model for r in dwells if r.aero_model})
     rec_options = sorted({r.aero_options for r in dwells if r.aero_options is not None})
 
-    speed, th, sp, res = _time_history_series(dwells, recordings, calibration, time_history_speed_mps, highpass_hz)
-    if th:
+    near = dwells_nearest(dwells, time_history_speed_mps)
+    by_source = {r.source: r for r in recordings}
+    pairs = [dwell_series(by_source[r.source], calibration, r, highpass_hz) for r in near if r.source in by_source]
+    if pairs:
+        speed = max(near, key=lambda r: -abs(r.dwell.speed_set_mps - time_history_speed_mps)).dwell.speed_set_mps
+        th, sp = [p[0] for p in pairs], [p[1] for p in pairs]
         save(plots.plot_time_histories(th, speed), "fig14_time_histories.png",
-             f"Deflection / h at the accelerometer {acc_text} at {speed:.1f} m/s: the integrated accelerometer "
-             "plus the strain gauge's raw static estimate, which is the tip's, not the sensor's (cf. paper Figs. 12, 14, "
-             "which show the sensor near the tip).")
-        save(plots.plot_spectra(sp, speed, resolution_hz=res), "fig15_fft.png",
-             f"FFT of the deflection / h at the accelerometer at {speed:.1f} m/s (cf. Figs. 13, 15).")
+             f"Dynamic deflection / h at the accelerometer {acc_text} at {speed:.1f} m/s, from the integrated "
+             "accelerometer (which holds no mean); the strain gauge's raw static estimate, the tip's and not the "
+             "sensor's, is given in the legend, not added (cf. paper Figs. 12, 14).")
+        peaks = "; ".join(f"{s.label}: FFT peak {s.peak_over_h:.3g} h, cycle amplitude {s.cycle_amplitude_over_h:.3g} h"
+                          for s in sp)
+        save(plots.plot_spectra(sp, speed), "fig15_fft.png",
+             f"Amplitude spectrum of the deflection / h at the accelerometer at {speed:.1f} m/s over the whole dwell "
+             "(Hann, coherent gain corrected: a sinusoid of amplitude A h peaks at A; zero-padded 8 times, so a "
+             "tone between bins loses at most 0.25 %). The tick at the peak is the dwell's time-domain cycle "
+             "amplitude: where the peak is lower, the limit cycle's amplitude and frequency wandered during the "
+             f"dwell and its line is spread over several bins ({peaks}). Cf. Figs. 13, 15.")
     theory_note = ("" if same_point else
                    " The theory was not evaluated at the accelerometer (run `tunnel-sim theory --point accelerometer`):"
                    " no theory curve is drawn, rather than one at another point.")
-    save(plots.plot_lco_amplitude(fd.lco_amplitude, theory_acc, "accelerometer", fd.lco_growing),
+    pts = lco_points(angles)
+    spread = {a: p.spread_over_h for a, p in pts.items()}
+    buffet_amp = {a: (p.buffet_speed_mps, p.buffet_amplitude_over_h) for a, p in pts.items()}
+    save(plots.plot_lco_amplitude(fd.lco_amplitude, theory_acc, "accelerometer", fd.lco_growing, spread=spread,
+                                  buffeting=buffet_amp),
          "fig17_lco_amplitude.png",
          f"LCO amplitude / h at the accelerometer {acc_text} versus speed per angle, measured and theory at the "
-         f"same point (cf. Figs. 16, 17). Ringed: dwells still growing.{theory_note}")
+         "same point (cf. Figs. 16, 17). Bars: +/- one standard deviation of the limit cycle's envelope over the "
+         "dwell (how much it varied, not the uncertainty of the mean). Grey crosses: dwells without an LCO "
+         f"(buffeting; their median half peak-to-peak, a random response). Ringed: dwells still growing.{theory_note}")
     tip_est = _tip_estimates(angles, theory)
     save(plots.plot_lco_amplitude(tip_est, theory.lco if same_point else [], "tip", None,
                                   "model-based tip estimate", "theory"),
@@ -211,20 +197,28 @@ def write_report(
          "LCO amplitude / h at the tip: the model-based estimate (measured at-accelerometer amplitude x the "
          "theory's tip/accelerometer ratio of the LCO shape at that speed and angle; not a measurement) beside the "
          "theory's tip amplitude.")
-    theory_uf = {c.alpha_deg: theory.flutter_speed_at(c.alpha_deg) for c in theory_acc}
-    save(plots.plot_normalised_amplitude(fd.normalised_amplitude, theory_acc,
-                                         {k: v for k, v in theory_uf.items() if v}, "accelerometer", fd.lco_growing),
-         "fig18_normalised_amplitude.png",
-         "LCO amplitude / h at the accelerometer versus U / U_flutter, each side over its own flutter speed "
-         "(cf. Fig. 18).")
-    save(plots.plot_lco_frequency(fd.lco_frequency, theory_acc, "accelerometer", fd.lco_growing),
+    norm = normalised_amplitude_data(angles, theory, theory_acc)
+    save(plots.plot_normalised_amplitude(norm, "accelerometer"), "fig18_normalised_amplitude.png",
+         "LCO amplitude / h at the accelerometer versus U / U_flutter (cf. Fig. 18). Filled markers and dashed "
+         "theory: both divided by the same speed, the model's flutter speed at that angle (in the legend), so "
+         "curves that agree in m/s coincide. Open markers, dotted: the experiment over its own measured onset "
+         "(the first LCO dwell, up to one speed step above the flutter speed), the paper's normalisation."
+         + ("" if any(s.model_flutter_speed_mps for s in norm) else
+            " No theory flutter speed was given (--theory DIR): only the onset-normalised curve is drawn."))
+    save(plots.plot_lco_frequency(fd.lco_frequency, theory_acc, "accelerometer", fd.lco_growing,
+                                  {a: (p.buffet_speed_mps, p.buffet_frequency_hz) for a, p in pts.items()}),
          "fig20_lco_frequency.png",
-         "LCO frequency at the accelerometer versus speed per angle, theory at the same point (cf. Figs. 19, 20).")
-    save(plots.plot_flutter_speed(fd.alpha_deg, fd.onset_speed_mps, fd.onset_uncertainty_mps, theory.flutter,
-                                  fd.subcritical_mps), "fig10_flutter_speed.png",
-         "Flutter (LCO onset) speed versus angle, with the subcritical estimate (cf. Fig. 10).")
-    save(plots.plot_flutter_frequency(fd.alpha_deg, fd.onset_frequency_hz, theory.flutter), "fig11_flutter_frequency.png",
-         "Flutter frequency versus angle (cf. Fig. 11).")
+         "LCO frequency at the accelerometer versus speed per angle, theory at the same point (cf. Figs. 19, 20). "
+         "Grey crosses: the dominant frequency of the dwells without an LCO (the buffeting critical mode).")
+    od = onset_data(angles)
+    save(plots.plot_flutter_speed(od, theory.flutter), "fig10_flutter_speed.png",
+         "Flutter speed versus angle (cf. Fig. 10). Experiment: the first confirmed LCO dwell, its bar down to the "
+         "last stable dwell: the flutter speed lies in that bracket, the sweep resolves it to one speed step. "
+         "Subcritical: the zero-damping extrapolation with its standard uncertainty. Theory: the linear flutter "
+         "speed per in-plane condition.")
+    save(plots.plot_flutter_frequency(od, theory.flutter), "fig11_flutter_frequency.png",
+         "Flutter frequency versus angle (cf. Fig. 11): the LCO frequency at the first LCO dwell, at the "
+         "accelerometer, beside the theory's linear flutter frequency.")
     save(plots.plot_damping_trend(fd.damping, fd.damping_fits), "damping_trend.png",
          "Critical-mode damping from the turbulence response below flutter, and its extrapolation to zero.")
 
@@ -305,20 +299,26 @@ def write_report(
     h = dwells[0].thickness_m if dwells else math.nan
     lines += ["## Flutter onset per angle", "",
               f"Plate thickness h = {h * 1e3:.3g} mm. Onset: the lowest speed with an LCO confirmed by the next dwell; "
-              "uncertainty: half the step to the last non-LCO dwell and the turbulence's speed RMS in quadrature. "
+              "the flutter speed lies between the last stable dwell and it (one speed step: the sweep's resolution), "
+              "so the onset reads up to one step high. +/-: half that step and the turbulence's speed RMS in "
+              "quadrature. "
               "Subcritical: critical-mode damping from the turbulence response, straight line to zero damping. "
               "Growing dwells used: the onset's LCO dwells whose envelope was still growing (an LCO, not yet "
               f"settled). Theory flutter speed: {theory.flutter_model or 'unstated'} aerodynamics, zero in-plane "
               "restraint.", "",
-              "| alpha (deg) | onset speed (m/s) | +/- (m/s) | last stable (m/s) | onset frequency (Hz) | "
+              "| alpha (deg) | onset: first LCO dwell (m/s) | +/- (m/s) | last stable (m/s) | flutter speed within (m/s) "
+              "| onset frequency (Hz) | "
               "subcritical estimate (m/s) | theory flutter speed (m/s) | theory flutter frequency (Hz) | "
               "growing dwells used |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for a in angles:
         o, s = a.onset, a.subcritical
         grown = ", ".join(f"{u:g}" for u in o.growing_speeds_mps) + " m/s" if o.used_growing_dwells else "none"
+        bracket = (f"{_fmt(o.last_stable_speed_mps)} .. {_fmt(o.onset_speed_mps)}"
+                   if o.onset_speed_mps is not None and o.last_stable_speed_mps is not None else
+                   (f"<= {_fmt(o.onset_speed_mps)}" if o.onset_speed_mps is not None else "-"))
         lines.append(f"| {a.alpha_deg:g} | {_fmt(o.onset_speed_mps)} | {_fmt(o.speed_uncertainty_mps, 2)} | "
-                     f"{_fmt(o.last_stable_speed_mps)} | {_fmt(o.onset_frequency_hz)} | {_fmt(s.speed_mps)} | "
+                     f"{_fmt(o.last_stable_speed_mps)} | {bracket} | {_fmt(o.onset_frequency_hz)} | {_fmt(s.speed_mps)} | "
                      f"{_fmt(theory.flutter_speed_at(a.alpha_deg))} | {_fmt(_flutter_frequency_at(theory, a.alpha_deg))} | "
                      f"{grown} |")
     lines += ["", "## Dwells", "",
@@ -329,7 +329,7 @@ def write_report(
               "+/- 10 % or within two standard uncertainties of the trend, else growing or decaying (for LCO dwells; a buffeting envelope's trend is random). Theory columns: the theory at the same angle and speed, at the "
               "accelerometer and at the tip; tip est.: the model-based tip estimate. Static: the root strain gauge's "
               "raw estimate of the static tip deflection (its error and the corrected value: section above).", "",
-              "| alpha (deg) | U (m/s) | LCO | trend (change) | amplitude at acc. / h | theory at acc. / h | "
+              "| alpha (deg) | U (m/s) | LCO | trend (change) | amplitude at acc. / h (LCO: the limit cycle's; no: buffeting) | theory at acc. / h | "
               "f (Hz) | theory f (Hz) | tip est. (model-based) / h | theory tip / h | RMS-based / h | 2f / f | "
               "3f / f | envelope CV | static / h |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
