@@ -14,7 +14,7 @@ from analysis.report import plots
 from analysis.report.figure_data import dwell_series, dwells_nearest, normalised_amplitude_data, onset_data
 from analysis.report.pipeline import analyse_dwells, analyse_flutter
 from analysis.report.theory import theory_from_objects
-from tests.support.synthetic import DwellSpec, synthetic_sweep
+from support.synthetic import DwellSpec, synthetic_sweep
 
 H = 0.00239
 CAL = Calibration(0.9, 0.001, 0.3, 1.0 / 40.0, 1e-4, 0.05, None)
