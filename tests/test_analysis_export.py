@@ -166,7 +166,7 @@ def test_several_runs_are_stacked_with_their_run_ids_and_their_own_dwells():
 
     from analysis.data.opened import RecordingFile
     from analysis.data.samples import sample_table
-    from tests.support.synthetic import DwellSpec, synthetic_sweep
+    from support.synthetic import DwellSpec, synthetic_sweep
 
     a = replace(synthetic_sweep(np.random.default_rng(1), [DwellSpec(30.0, 0.0, duration_s=20.0)]), run_id="run-a")
     b = replace(synthetic_sweep(np.random.default_rng(2), [DwellSpec(34.0, 1.0, duration_s=20.0),
