@@ -1,0 +1,232 @@
+"""Flutter predictions from the dwells below a chosen speed: each method's speed, 90 % interval and one-sided
+90 % lower bound.
+
+Methods (:func:`predict_flutter`), each fitted in dynamic pressure with the identification's sds as weights and
+its interval propagated from the fit (:mod:`analysis.prediction.extrapolate`):
+
+- ``damping_extrapolation`` (the baseline): the critical mode's damping ratio, a straight line in q through
+  3 dwells, a quadratic through 4 or more.
+- ``zimmerman_weissenburger``: the flutter margin F of the critical mode and the mode it coalesces with
+  (:mod:`analysis.prediction.margins`), normalised by its value at the first dwell, a quadratic in q.
+- ``arma_jury``: the Jury stability parameter of the dwell's AR model (:mod:`analysis.prediction.arma`),
+  normalised likewise, a quadratic in q (a line through 3 dwells).
+- ``noiray_envelope``: the onset from the envelope PDF (:mod:`analysis.prediction.envelope`): between the last
+  dwell whose envelope is a forced resonance and the first that is an LCO; without an LCO, the lower bound is the
+  highest dwell that is significantly a resonance.
+
+Dwells past the onset (the critical mode's damping below zero by more than 1.28 sd, or an LCO envelope) are not
+fitted by the subcritical methods, and are named in the note. A method without enough dwells says so and names
+the dwells it had; with no crossing it gives ``flutter_speed_mps = None`` and still its lower bound (the 10 %
+quantile of the drawn crossings, or, when fewer than 10 % of them cross, the highest dwell flown whose margin is
+positive by 1.28 sd: demonstrated stability, not an extrapolation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from analysis.prediction.extrapolate import ZeroCrossing, zero_crossing_speed
+from analysis.prediction.identify import DwellIdentification
+from analysis.prediction.margins import zw_margin_of_modes
+from analysis.prediction.tracking import ModeTrack, coalescing_partner, critical_track, track_modes
+
+__all__ = ["FlutterPrediction", "predict_flutter", "METHODS", "Z_ONE_SIDED_90"]
+
+Z_ONE_SIDED_90 = 1.2815515655446004
+"""The standard normal's 90 % quantile."""
+
+METHODS = ("zimmerman_weissenburger", "damping_extrapolation", "arma_jury", "noiray_envelope")
+
+
+@dataclass(frozen=True)
+class FlutterPrediction:
+    """One method's flutter prediction.
+
+    Attributes
+    ----------
+    method : str
+        ``"zimmerman_weissenburger"``, ``"damping_extrapolation"``, ``"arma_jury"`` or ``"noiray_envelope"``.
+    flutter_speed_mps : float or None
+        None when the method sees no crossing (or had too few dwells).
+    interval_90_mps : (float, float) or None
+        Two-sided 90 % interval, m/s (None when its upper end is unbounded or nothing was predicted).
+    lower_bound_90_mps : float or None
+        One-sided 90 % lower bound, m/s, given even without a crossing when the data support one.
+    dwells_used : tuple of float
+        The dwell speeds fitted, m/s.
+    note : str
+        Why no crossing, not enough dwells, which dwells were left out ...
+    """
+
+    method: str
+    flutter_speed_mps: float | None
+    interval_90_mps: tuple[float, float] | None
+    lower_bound_90_mps: float | None
+    dwells_used: tuple[float, ...]
+    note: str = ""
+
+    def to_json(self) -> dict:
+        """The ``"predictions"`` entry of ``analysis predict-flutter --json``."""
+        return {"method": self.method, "flutter_speed_mps": self.flutter_speed_mps,
+                "interval_90_mps": None if self.interval_90_mps is None else list(self.interval_90_mps),
+                "lower_bound_90_mps": self.lower_bound_90_mps, "dwells_used": list(self.dwells_used),
+                "note": self.note}
+
+
+def _speeds(ds: Sequence[DwellIdentification]) -> str:
+    return ", ".join(f"{d.speed_mps:g}" for d in ds) + " m/s" if ds else "none"
+
+
+def _density(ds: Sequence[DwellIdentification]) -> float:
+    return float(np.median([2.0 * d.dynamic_pressure_pa / d.speed_mps ** 2 for d in ds]))
+
+
+def _from_crossing(method: str, zc: ZeroCrossing, speeds: np.ndarray, y: np.ndarray, sd: np.ndarray, note: str
+                   ) -> FlutterPrediction:
+    lower = zc.lower_bound_90_mps
+    notes = [note] if note else []
+    if zc.speed_mps is None:
+        notes.append("no crossing of the fitted curve within 3 times the highest dwell speed")
+    if lower is None:
+        ok = y - Z_ONE_SIDED_90 * sd > 0.0
+        if np.any(ok):
+            lower = float(speeds[ok].max())
+            notes.append(f"fewer than 10 % of the fit's draws cross: lower bound = the highest dwell whose margin "
+                         f"is positive by 1.28 sd ({lower:g} m/s)")
+        else:
+            notes.append("fewer than 10 % of the fit's draws cross and no dwell is significantly stable: no bound")
+    if zc.speed_mps is not None and zc.interval_90_mps is None:
+        notes.append("upper end of the 90 % interval unbounded (more than 5 % of the draws do not cross)")
+    if math.isfinite(zc.chi2_reduced):
+        notes.append(f"reduced chi-square {zc.chi2_reduced:.2g}")
+    return FlutterPrediction(method, zc.speed_mps, zc.interval_90_mps, lower, tuple(float(u) for u in speeds),
+                             "; ".join(notes))
+
+
+def _not_enough(method: str, used: Sequence[float], need: int, why: str = "") -> FlutterPrediction:
+    had = ", ".join(f"{u:g}" for u in used) or "none"
+    return FlutterPrediction(method, None, None, None, tuple(float(u) for u in used),
+                             f"not enough dwells: {need} needed, {len(used)} usable ({had} m/s){'; ' + why if why else ''}")
+
+
+def _fit_measure(method: str, speeds: np.ndarray, q: np.ndarray, y: np.ndarray, sd: np.ndarray, rho: float,
+                 min_points: int, note: str, normalise: bool = False) -> FlutterPrediction:
+    ok = np.isfinite(y) & np.isfinite(sd) & (sd > 0.0)
+    speeds, q, y, sd = speeds[ok], q[ok], y[ok], sd[ok]
+    if speeds.size < min_points:
+        return _not_enough(method, speeds, min_points, note)
+    if normalise:
+        ref = abs(float(y[0]))
+        if ref <= 0.0:
+            return FlutterPrediction(method, None, None, None, tuple(speeds), "margin zero at the first dwell")
+        y, sd = y / ref, sd / ref
+    degree = 1 if speeds.size < 4 else 2
+    zc = zero_crossing_speed(q, y, sd, rho, degree=degree)
+    return _from_crossing(method, zc, speeds, y, sd, note + (f"; degree {degree} in q" if note else f"degree {degree} in q"))
+
+
+def _damping_extrapolation(crit: ModeTrack | None, rho: float) -> FlutterPrediction:
+    if crit is None:
+        return _not_enough("damping_extrapolation", [], 3, "no critical mode tracked")
+    return _fit_measure("damping_extrapolation", crit.speeds_mps, crit.dynamic_pressure_pa,
+                        crit.values("damping_ratio"), crit.values("damping_ratio_sd"), rho, 3,
+                        f"critical mode near {crit.mean_frequency_hz:.1f} Hz")
+
+
+def _zw(crit: ModeTrack | None, partner: ModeTrack | None, rho: float) -> FlutterPrediction:
+    method = "zimmerman_weissenburger"
+    if crit is None or partner is None:
+        return _not_enough(method, [], 3, "no critical mode and coalescing partner tracked")
+    f_vals = []
+    for mc, mp in zip(crit.modes, partner.modes):
+        if mc is None or mp is None:
+            f_vals.append((math.nan, math.nan))
+            continue
+        f_vals.append(zw_margin_of_modes(mc.frequency_hz, mc.damping_ratio, mp.frequency_hz, mp.damping_ratio,
+                                         (mc.frequency_hz_sd, mc.damping_ratio_sd, mp.frequency_hz_sd,
+                                          mp.damping_ratio_sd)))
+    f = np.array(f_vals)
+    return _fit_measure(method, crit.speeds_mps, crit.dynamic_pressure_pa, f[:, 0], f[:, 1], rho, 3,
+                        f"modes near {crit.mean_frequency_hz:.1f} and {partner.mean_frequency_hz:.1f} Hz",
+                        normalise=True)
+
+
+def _arma(ds: Sequence[DwellIdentification], rho: float) -> FlutterPrediction:
+    y = np.array([math.nan if d.stability_parameter is None else d.stability_parameter for d in ds])
+    sd = np.array([math.nan if d.stability_parameter_sd is None else d.stability_parameter_sd for d in ds])
+    return _fit_measure("arma_jury", np.array([d.speed_mps for d in ds]), np.array([d.dynamic_pressure_pa for d in ds]),
+                        y, sd, rho, 3, "Jury stability parameter of the AR model", normalise=True)
+
+
+def _past_onset(d: DwellIdentification, crit: ModeTrack | None) -> bool:
+    env = d.envelope
+    if env is not None and getattr(env, "classification", None) == "lco":
+        return True
+    if crit is None:
+        return False
+    k = int(np.flatnonzero(crit.speeds_mps == d.speed_mps)[0]) if np.any(crit.speeds_mps == d.speed_mps) else -1
+    m = crit.modes[k] if k >= 0 else None
+    return m is not None and m.damping_ratio + Z_ONE_SIDED_90 * m.damping_ratio_sd < 0.0
+
+
+def predict_flutter(dwells: Sequence[DwellIdentification], *, below_mps: float | None = None,
+                    band_hz: tuple[float, float] = (15.0, 40.0),
+                    methods: Sequence[str] = METHODS) -> list[FlutterPrediction]:
+    """Every method's prediction from the dwells (of one angle) below ``below_mps`` (module docstring).
+
+    Parameters
+    ----------
+    dwells : sequence of DwellIdentification
+        One angle's dwells (any order).
+    below_mps : float, optional
+        Use only dwells with a speed below this, m/s (default: all).
+    band_hz : (float, float)
+        Band holding the critical mode, Hz.
+    methods : sequence of str
+        Which of :data:`METHODS`, in that order.
+
+    Returns
+    -------
+    list of FlutterPrediction
+        One per method, in the order of ``methods``.
+    """
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown method(s) {unknown}; known: {', '.join(METHODS)}")
+    ds = sorted((d for d in dwells if below_mps is None or d.speed_mps < below_mps), key=lambda d: d.speed_mps)
+    if not ds:
+        why = f"no dwell below {below_mps:g} m/s" if below_mps is not None else "no dwell"
+        return [FlutterPrediction(m, None, None, None, (), f"not enough dwells: {why} (dwells: {_speeds(dwells)})")
+                for m in methods]
+    rho = _density(ds)
+    crit_all = critical_track(track_modes(ds), band_hz)
+    past = [d for d in ds if _past_onset(d, crit_all)]
+    sub = [d for d in ds if d not in past]
+    note_past = f"dwells past the onset left out: {_speeds(past)}" if past else ""
+    tracks = track_modes(sub) if sub else []
+    crit = critical_track(tracks, band_hz) if sub else None
+    partner = coalescing_partner(tracks, crit) if crit is not None else None
+    makers: dict[str, Callable[[], FlutterPrediction]] = {
+        "damping_extrapolation": lambda: _damping_extrapolation(crit, rho),
+        "zimmerman_weissenburger": lambda: _zw(crit, partner, rho),
+        "arma_jury": lambda: _arma(sub, rho),
+        "noiray_envelope": lambda: _noiray(ds),
+    }
+    out = []
+    for m in methods:
+        p = makers[m]()
+        if note_past and m != "noiray_envelope":
+            p = FlutterPrediction(p.method, p.flutter_speed_mps, p.interval_90_mps, p.lower_bound_90_mps,
+                                  p.dwells_used, "; ".join(x for x in (note_past, p.note) if x))
+        out.append(p)
+    return out
+
+
+def _noiray(ds: Sequence[DwellIdentification]) -> FlutterPrediction:
+    from analysis.prediction.envelope import onset_from_envelopes
+
+    return onset_from_envelopes(ds)

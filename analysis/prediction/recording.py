@@ -1,0 +1,184 @@
+"""From a recording to identified dwells, and the ``analysis predict-flutter`` document.
+
+One concept: the shell between the recorded channels and the pure identification. For each settled wind-on
+dwell of each run (:func:`analysis.processing.segmentation.find_dwells`, the settling time already dropped):
+the accelerometer volts over the dwell become velocity (m/s) with the calibrated sensitivity and the strain volts
+become the tip-deflection estimate (m) with the strain factor; both channels, resampled onto one time base if
+their clocks differ, go to :func:`analysis.prediction.identify.identify_dwell` (which high-passes, decimates to
+about 200 Hz and scales them). A dwell that touches lost data, or cannot be identified (too short, a constant or
+non-finite channel), is listed with the reason instead. The air density is the run description's
+``flow.air_density_kg_m3`` (else 1.225 kg/m^3, the paper's).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from analysis.calibration.factors import Calibration
+from analysis.inputs.recording import AnalysisInputError, Recording
+from analysis.prediction.identify import DwellIdentification, identify_dwell
+from analysis.prediction.predict import FlutterPrediction, predict_flutter
+from analysis.processing.segmentation import Dwell, find_dwells
+
+__all__ = ["DEFAULT_AIR_DENSITY_KG_M3", "SkippedDwell", "dwell_channels", "identify_recording", "predict_from_recording",
+           "prediction_document"]
+
+DEFAULT_AIR_DENSITY_KG_M3 = 1.225
+
+
+@dataclass(frozen=True)
+class SkippedDwell:
+    """A dwell that could not be identified: its speed (m/s), angle (deg) and why."""
+
+    speed_mps: float
+    alpha_deg: float
+    reason: str
+
+    def to_json(self) -> dict:
+        return {"speed_mps": self.speed_mps, "alpha_deg": self.alpha_deg, "reason": self.reason}
+
+
+def dwell_channels(recording: Recording, calibration: Calibration, dwell: Dwell) -> tuple[np.ndarray, float]:
+    """The dwell's calibrated channels: (n, 2) [accelerometer velocity m/s, strain tip deflection m] and the rate.
+
+    Raises
+    ------
+    AnalysisInputError
+        No accelerometer or strain channel, or no samples in the dwell.
+    """
+    acc, strain = recording.accelerometer_v, recording.strain_v
+    if acc is None or strain is None:
+        raise AnalysisInputError("the recording needs both the accelerometer and the strain-gauge channel")
+    a = acc.between(dwell.start_s, dwell.end_s)
+    s = strain.between(dwell.start_s, dwell.end_s)
+    if a.values.size < 16 or s.values.size < 16:
+        raise AnalysisInputError(f"dwell at {dwell.speed_set_mps:g} m/s: fewer than 16 samples")
+    va, fs = a.uniform_values()
+    sens = calibration.accelerometer_sensitivity_v_per_mps
+    if not (math.isfinite(sens) and sens != 0.0 and math.isfinite(calibration.strain_factor_m_per_v)):
+        raise AnalysisInputError("calibration: accelerometer sensitivity and strain factor must be finite, non-zero")
+    vs = np.interp(a.times_s, s.times_s, s.values) if (s.values.size != a.values.size or not np.allclose(
+        s.times_s, a.times_s)) else s.values
+    return np.column_stack([va / sens, vs * calibration.strain_factor_m_per_v]), fs
+
+
+def identify_recording(recording: Recording, calibration: Calibration, settle_s: float = 5.0,
+                       min_duration_s: float = 4.0, warn: Callable[[str], None] | None = None, **options
+                       ) -> tuple[list[DwellIdentification], list[SkippedDwell]]:
+    """Identify every settled wind-on dwell of a run (module docstring)."""
+    if recording.tunnel is None:
+        raise AnalysisInputError("the recording has no tunnel-state channel: cannot find the dwells")
+    dwells = find_dwells(recording.tunnel, recording.events, settle_s, min_duration_s=min_duration_s)
+    rho = recording.described("flow.air_density_kg_m3")
+    rho = float(rho) if isinstance(rho, (int, float)) and math.isfinite(rho) and rho > 0 else DEFAULT_AIR_DENSITY_KG_M3
+    out, skipped = [], []
+    for d in dwells:
+        if d.speed_set_mps <= 0.0:
+            continue
+        if recording.damage_touching(d.start_s, d.end_s):
+            skipped.append(SkippedDwell(d.speed_set_mps, d.alpha_deg, "data lost"))
+            continue
+        try:
+            y, fs = dwell_channels(recording, calibration, d)
+            out.append(identify_dwell(y, fs, d.speed_set_mps, d.alpha_deg, rho, **options))
+        except AnalysisInputError as exc:
+            skipped.append(SkippedDwell(d.speed_set_mps, d.alpha_deg, str(exc)))
+            if warn is not None:
+                warn(f"dwell at {d.speed_set_mps:g} m/s, alpha {d.alpha_deg:g} deg not identified: {exc}")
+    return out, skipped
+
+
+def _group_by_alpha(dwells: Sequence[DwellIdentification], tol: float = 0.05) -> list[list[DwellIdentification]]:
+    groups: list[list[DwellIdentification]] = []
+    for d in sorted(dwells, key=lambda d: d.alpha_deg):
+        if groups and abs(groups[-1][0].alpha_deg - d.alpha_deg) < tol:
+            groups[-1].append(d)
+        else:
+            groups.append([d])
+    return [sorted(g, key=lambda d: d.speed_mps) for g in groups]
+
+
+def prediction_document(dwells: Sequence[DwellIdentification], skipped: Sequence[SkippedDwell] = (),
+                        below_mps: float | None = None, below_fraction: float | None = None) -> dict[str, Any]:
+    """The ``analysis predict-flutter --json`` document of identified dwells (grouped by angle).
+
+    ``below_fraction`` F uses the dwells below F times the angle's highest dwell speed.
+    """
+    angles = []
+    for group in _group_by_alpha(dwells):
+        below = below_mps
+        if below_fraction is not None:
+            below = below_fraction * max(d.speed_mps for d in group)
+        preds: list[FlutterPrediction] = predict_flutter(group, below_mps=below)
+        angles.append({"alpha_deg": float(np.mean([d.alpha_deg for d in group])), "below_mps": below,
+                       "predictions": [p.to_json() for p in preds],
+                       "identified": [d.to_json() for d in group]})
+    return {"angles": angles, "skipped_dwells": [s.to_json() for s in skipped]}
+
+
+def predict_from_recording(recording: str | Path, calibration, *, below_mps: float | None = None,
+                           below_fraction: float | None = None, rig: str | None = None, settle_s: float = 5.0,
+                           warn: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The ``analysis predict-flutter --json`` document of a recording file.
+
+    Parameters
+    ----------
+    recording : str or Path
+        MCAP recording of the DAQ.
+    calibration : Calibration or str or Path
+        The calibration, or its file (``analysis calibrate``).
+    below_mps : float, optional
+        Use the dwells below this speed, m/s.
+    below_fraction : float, optional
+        Or those below this fraction of each angle's highest dwell speed (0 < F <= 1).
+    rig : str, optional
+        Only this rig's runs.
+
+    Returns
+    -------
+    dict
+        ``{"angles": [{"alpha_deg", "below_mps", "predictions": [{"method", "flutter_speed_mps",
+        "interval_90_mps", "lower_bound_90_mps", "dwells_used", "note"}], "identified": [{"speed_mps",
+        "modes": [{"frequency_hz", "damping_ratio", "damping_ratio_sd", "frequency_hz_sd"}], ...}]}],
+        "skipped_dwells": [...]}``.
+
+    Raises
+    ------
+    AnalysisInputError
+        A missing or unreadable file, both or a bad ``below_*``, no dwell identified, ``below_mps`` under every
+        dwell.
+    """
+    from analysis.calibration.io import load_calibration
+    from analysis.inputs.daq_input import load_recordings
+
+    if below_mps is not None and below_fraction is not None:
+        raise AnalysisInputError("give --below or --below-fraction, not both")
+    if below_mps is not None and not (math.isfinite(below_mps) and below_mps > 0.0):
+        raise AnalysisInputError(f"--below must be a positive speed in m/s, got {below_mps!r}")
+    if below_fraction is not None and not (math.isfinite(below_fraction) and 0.0 < below_fraction <= 1.0):
+        raise AnalysisInputError(f"--below-fraction must be in (0, 1], got {below_fraction!r}")
+    cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
+    path = Path(recording)
+    if not path.exists():
+        raise AnalysisInputError(f"{recording}: no such file")
+    dwells: list[DwellIdentification] = []
+    skipped: list[SkippedDwell] = []
+    for rec in load_recordings(str(path), rig, warn=warn):
+        if rec.tunnel is None or rec.accelerometer_v is None:
+            continue
+        d, s = identify_recording(rec, cal, settle_s=settle_s, warn=warn)
+        dwells += d
+        skipped += s
+    if not dwells:
+        reasons = "; ".join(f"{s.speed_mps:g} m/s: {s.reason}" for s in skipped) or "no settled wind-on dwell"
+        raise AnalysisInputError(f"{recording}: no dwell could be identified ({reasons})")
+    if below_mps is not None and all(d.speed_mps >= below_mps for d in dwells):
+        raise AnalysisInputError(f"--below {below_mps:g} m/s is under every dwell ("
+                                 + ", ".join(f"{d.speed_mps:g}" for d in sorted(dwells, key=lambda d: d.speed_mps))
+                                 + " m/s): nothing to predict from")
+    return prediction_document(dwells, skipped, below_mps, below_fraction)

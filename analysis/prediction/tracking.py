@@ -1,0 +1,128 @@
+"""Modes followed across the dwells of one angle, by frequency and mode shape; the critical mode and the one
+it coalesces with.
+
+One concept. The dwells are taken in speed order; each dwell's modes are assigned to the tracks (the modes seen
+so far) by the Hungarian algorithm on the cost ``|df| / f + (1 - MAC) / 2`` against each track's latest mode,
+an assignment allowed only within ``freq_tol`` in frequency and above ``mac_min`` in MAC; a mode left over
+starts a new track. The *critical* track is, of those seen at two dwells or more with their mean frequency in
+``band_hz`` (above first bending, holding the mode that goes unstable), the one with the lowest damping at its
+last dwell. Its *partner* for the flutter margin is the track whose frequency gap to it shrinks fastest with
+dynamic pressure (bending-torsion coalescence), else the nearest in frequency.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from analysis.prediction.identify import DwellIdentification, IdentifiedMode
+from analysis.prediction.ssi import mac
+
+__all__ = ["ModeTrack", "track_modes", "critical_track", "coalescing_partner"]
+
+
+@dataclass(frozen=True)
+class ModeTrack:
+    """One mode followed over the dwells (of one angle, sorted by speed).
+
+    Attributes
+    ----------
+    speeds_mps, dynamic_pressure_pa : ndarray, shape (k,)
+        Every dwell's speed and q (the track may be absent from some).
+    modes : tuple of (IdentifiedMode or None), length k
+        The track's mode at each dwell (None where not identified).
+    """
+
+    speeds_mps: np.ndarray
+    dynamic_pressure_pa: np.ndarray
+    modes: tuple[IdentifiedMode | None, ...]
+
+    @property
+    def present(self) -> np.ndarray:
+        """Bool mask, shape (k,): the dwells where the mode was identified."""
+        return np.array([m is not None for m in self.modes])
+
+    def values(self, name: str) -> np.ndarray:
+        """An attribute of the modes per dwell (NaN where absent), shape (k,)."""
+        return np.array([getattr(m, name) if m is not None else math.nan for m in self.modes], dtype=float)
+
+    @property
+    def mean_frequency_hz(self) -> float:
+        f = self.values("frequency_hz")
+        return float(np.nanmean(f)) if np.any(np.isfinite(f)) else math.nan
+
+
+def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, mac_min: float = 0.5
+                ) -> list[ModeTrack]:
+    """Follow the modes across ``dwells`` (sorted here by speed); tracks sorted by mean frequency."""
+    ds = sorted(dwells, key=lambda d: d.speed_mps)
+    k = len(ds)
+    tracks: list[list[IdentifiedMode | None]] = []
+    last: list[IdentifiedMode] = []
+    for i, d in enumerate(ds):
+        modes = list(d.modes)
+        assigned: dict[int, int] = {}
+        if tracks and modes:
+            cost = np.full((len(modes), len(tracks)), 1e6)
+            for a, m in enumerate(modes):
+                for b, t in enumerate(last):
+                    df = abs(m.frequency_hz - t.frequency_hz) / t.frequency_hz
+                    mc = float(mac(m.shape[:, None], t.shape[:, None])[0, 0]) if m.shape.size == t.shape.size else 0.0
+                    if df < freq_tol and mc > mac_min:
+                        cost[a, b] = df + 0.5 * (1.0 - mc)
+            rows, cols = linear_sum_assignment(cost)
+            assigned = {int(r): int(c) for r, c in zip(rows, cols) if cost[r, c] < 1e6}
+        for a, m in enumerate(modes):
+            if a in assigned:
+                b = assigned[a]
+                tracks[b][i] = m
+                last[b] = m
+            else:
+                row: list[IdentifiedMode | None] = [None] * k
+                row[i] = m
+                tracks.append(row)
+                last.append(m)
+    speeds = np.array([d.speed_mps for d in ds])
+    q = np.array([d.dynamic_pressure_pa for d in ds])
+    out = [ModeTrack(speeds, q, tuple(t)) for t in tracks]
+    out.sort(key=lambda t: t.mean_frequency_hz)
+    return out
+
+
+def critical_track(tracks: Sequence[ModeTrack], band_hz: tuple[float, float] = (15.0, 40.0)) -> ModeTrack | None:
+    """The least damped track (at its last dwell) of those seen twice or more in ``band_hz`` (None if none)."""
+    best, best_z = None, math.inf
+    for t in tracks:
+        if t.present.sum() < 2 or not band_hz[0] <= t.mean_frequency_hz <= band_hz[1]:
+            continue
+        z = t.values("damping_ratio")
+        z_last = float(z[np.flatnonzero(np.isfinite(z))[-1]])
+        if z_last < best_z:
+            best, best_z = t, z_last
+    return best
+
+
+def coalescing_partner(tracks: Sequence[ModeTrack], critical: ModeTrack) -> ModeTrack | None:
+    """The track that coalesces with ``critical``: shrinking frequency gap with q, else the nearest (None: none)."""
+    fc = critical.values("frequency_hz")
+    best, best_slope = None, 0.0
+    nearest, nearest_gap = None, math.inf
+    for t in tracks:
+        if t is critical:
+            continue
+        ft = t.values("frequency_hz")
+        both = np.isfinite(fc) & np.isfinite(ft)
+        if both.sum() < 2:
+            continue
+        gap = np.abs(fc[both] - ft[both]) / fc[both]
+        q = t.dynamic_pressure_pa[both]
+        slope = float(np.polyfit(q / q.max(), gap, 1)[0]) if np.ptp(q) > 0 else 0.0
+        if slope < best_slope:
+            best, best_slope = t, slope
+        if gap[-1] < nearest_gap:
+            nearest, nearest_gap = t, float(gap[-1])
+    return best if best is not None else nearest

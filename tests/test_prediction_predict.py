@@ -1,0 +1,124 @@
+"""Flutter predictions against the model's truth and against synthetic dwells of known trend."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analysis.prediction import DwellIdentification, IdentifiedMode, predict_flutter
+from analysis.prediction.identify import dynamic_pressure_pa
+from analysis.prediction.margins import zimmerman_weissenburger, zw_margin_of_modes
+
+RHO = 1.225
+
+
+def _mode(f_hz, zeta, f_sd=None, z_sd=None, shape=(1.0, 0.0)):
+    s = np.asarray(shape, dtype=complex)
+    return IdentifiedMode(float(f_hz), float(zeta), f_sd if f_sd is not None else 1e-4 * f_hz,
+                          z_sd if z_sd is not None else 1e-4, s / np.linalg.norm(s))
+
+
+def _dwell(u, modes, alpha=0.0):
+    return DwellIdentification(float(u), alpha, dynamic_pressure_pa(RHO, u), 30.0, tuple(modes))
+
+
+def test_zw_margin_is_zero_when_one_mode_has_no_decay_and_positive_when_both_decay():
+    assert zimmerman_weissenburger(0.0, 60.0, 3.0, 150.0) == pytest.approx(0.0, abs=1e-6)
+    assert zimmerman_weissenburger(2.0, 60.0, 0.0, 150.0) == pytest.approx(0.0, abs=1e-6)
+    assert zimmerman_weissenburger(2.0, 60.0, 3.0, 150.0) > 0.0
+    assert zimmerman_weissenburger(2.0, 60.0, -0.5, 150.0) < 0.0
+    f, sd = zw_margin_of_modes(10.0, 0.2, 25.0, 0.03, (0.1, 0.01, 0.1, 0.005))
+    assert f > 0 and sd > 0
+
+
+@pytest.fixture(scope="module")
+def setup():
+    from tunnel_sim.aeroelastic.options.build import build_setup
+
+    return build_setup()
+
+
+@pytest.mark.parametrize("alpha_deg", [0.0, 2.0])
+def test_zw_on_the_models_exact_roots_below_090_uf_predicts_uf_within_half_a_percent(setup, alpha_deg):
+    """The model's own roots (ROM, 0.04 modal damping) at 30, 32, ... m/s below 0.90 U_f, as if identified exactly.
+
+    Measured: -0.10 % at 0 deg, -0.08 % at 2 deg (from 20 m/s instead of 30: -0.5 %, -0.4 %; the quadratic
+    in q is a local model of F near the boundary)."""
+    from tunnel_sim.aeroelastic import root_sweep
+    from tunnel_sim.aeroelastic.solvers.theory import flutter_record
+
+    rec = flutter_record(setup, alpha_deg, "zero", 0.04, "rom", (20.0, 80.0), max_frequency_hz=60.0)
+    u_f = rec.flutter_speed_mps
+    sweep = root_sweep(setup.model("rom"), np.arange(30.0, 0.9 * u_f, 2.0), np.radians(alpha_deg))
+    dwells = []
+    for i, u in enumerate(sweep.speeds_mps):
+        lam = sweep.lam[i, :3]
+        modes = [_mode(abs(x) / (2 * np.pi), -x.real / abs(x), shape=(1.0, 0.3 * k - 0.5)) for k, x in enumerate(lam)]
+        dwells.append(_dwell(u, modes, alpha_deg))
+    zw, de = predict_flutter(dwells, methods=["zimmerman_weissenburger", "damping_extrapolation"])
+    print(f"U_f {u_f:.3f}; ZW {zw.flutter_speed_mps}; damping extrapolation {de.flutter_speed_mps}")
+    assert zw.flutter_speed_mps == pytest.approx(u_f, rel=0.005)
+    assert zw.dwells_used == tuple(float(u) for u in sweep.speeds_mps)
+
+
+def _trend_dwells(rng, speeds, u_f, zeta0=0.06, sd=0.004):
+    q_f = dynamic_pressure_pa(RHO, u_f)
+    out = []
+    for u in speeds:
+        z_true = zeta0 * (1.0 - dynamic_pressure_pa(RHO, u) / q_f)
+        out.append(_dwell(u, [_mode(10.0 + 0.05 * u, 0.3, 0.2, 0.05, (1.0, 1.0)),
+                              _mode(30.0 - 0.1 * u, z_true + sd * rng.standard_normal(), 0.1, sd, (1.0, -1.0))]))
+    return out
+
+
+def test_damping_extrapolation_interval_covers_a_known_trend_about_90_percent_of_the_time():
+    """200 synthetic angles: damping linear in q reaching zero at 44 m/s, sd 0.004 per dwell, dwells 26..38 m/s.
+
+    Measured: the 90 % interval covers U_f in 0.90 of them, the one-sided 90 % bound is below U_f in 0.95."""
+    rng = np.random.default_rng(7)
+    u_f = 44.0
+    cover = below = n = 0
+    for _ in range(200):
+        p = predict_flutter(_trend_dwells(rng, np.arange(26.0, 39.0, 2.0), u_f), methods=["damping_extrapolation"])[0]
+        n += 1
+        if p.interval_90_mps is not None:
+            cover += p.interval_90_mps[0] <= u_f <= p.interval_90_mps[1]
+        elif p.lower_bound_90_mps is not None:
+            cover += p.lower_bound_90_mps <= u_f  # unbounded above: covers when the bound is below
+        below += p.lower_bound_90_mps is not None and p.lower_bound_90_mps <= u_f
+    print(f"coverage {cover / n:.3f}, lower bound below U_f {below / n:.3f}")
+    assert 0.82 <= cover / n <= 0.97
+    assert 0.82 <= below / n <= 0.97
+
+
+def test_below_under_every_dwell_and_too_few_dwells_say_not_enough_dwells_naming_them():
+    rng = np.random.default_rng(1)
+    dwells = _trend_dwells(rng, [30.0, 32.0], 44.0)
+    for p in predict_flutter(dwells, below_mps=20.0):
+        assert p.flutter_speed_mps is None and p.lower_bound_90_mps is None
+        assert "not enough dwells" in p.note and "30, 32" in p.note
+    de = predict_flutter(dwells, methods=["damping_extrapolation"])[0]
+    assert de.flutter_speed_mps is None and "not enough dwells" in de.note and "30, 32 m/s" in de.note
+
+
+def test_dwells_all_past_the_onset_are_left_out_and_named():
+    dwells = [_dwell(u, [_mode(12.0, 0.3, 0.2, 0.05, (1.0, 1.0)), _mode(22.0, -0.02, 0.1, 0.002, (1.0, -1.0))])
+              for u in (46.0, 48.0, 50.0)]
+    for p in predict_flutter(dwells, methods=["zimmerman_weissenburger", "damping_extrapolation"]):
+        assert p.flutter_speed_mps is None
+        assert "past the onset" in p.note and "46, 48, 50 m/s" in p.note
+        assert "not enough dwells" in p.note
+
+
+def test_no_crossing_gives_none_and_still_a_lower_bound():
+    rng = np.random.default_rng(3)
+    dwells = []
+    for u in np.arange(20.0, 34.0, 2.0):  # damping rising with speed: no crossing in sight
+        z = 0.03 + 0.0005 * u + 0.001 * rng.standard_normal()
+        dwells.append(_dwell(u, [_mode(10.0, 0.3, 0.2, 0.05), _mode(28.0, z, 0.1, 0.001, (1.0, -1.0))]))
+    de = predict_flutter(dwells, methods=["damping_extrapolation"])[0]
+    assert de.flutter_speed_mps is None
+    assert de.lower_bound_90_mps is not None and de.lower_bound_90_mps >= 32.0
+    assert math.isfinite(de.lower_bound_90_mps)
