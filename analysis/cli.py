@@ -12,6 +12,12 @@ Commands (JSON keys fixed; scripts read them)::
     analysis export FILE [--calibration CAL.json] --format csv|parquet|netcdf --out PATH
         (every sample of every channel with time, run, dwell, speed and angle columns; units in the CSV's
         ``#`` header lines, in Parquet's field metadata, in netCDF's attributes)
+    analysis predict-flutter FILE --calibration CAL.json [--below U | --below-fraction F] [--rig NAME] [--json]
+        -> {"angles": [{"alpha_deg", "predictions": [{"method", "flutter_speed_mps", "interval_90_mps",
+                        "lower_bound_90_mps", "dwells_used", "note"}],
+                        "identified": [{"speed_mps", "modes": [{"frequency_hz", "damping_ratio",
+                                        "damping_ratio_sd", "frequency_hz_sd"}]}]}], "skipped_dwells": [...]}
+        (exit 2 when no method could predict anything, not even a lower bound)
     analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR [--flutter-json ONSET.json]
         (--flutter-json: also the onset document of ``analysis flutter --json``, from the same dwell
         analysis, written before the figures)
@@ -276,6 +282,43 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_predict_flutter(args: argparse.Namespace) -> int:
+    from analysis.prediction import predict_from_recording
+
+    doc = predict_from_recording(args.file, args.calibration, below_mps=args.below, below_fraction=args.below_fraction,
+                                 rig=args.rig, settle_s=args.settle_s, warn=_warn)
+    anything = any(p["flutter_speed_mps"] is not None or p["lower_bound_90_mps"] is not None
+                   for a in doc["angles"] for p in a["predictions"])
+    if args.json:
+        _print_json(doc)
+    else:
+        def fmt(x: float | None) -> str:
+            return "-" if x is None else f"{x:.2f}"
+
+        for a in doc["angles"]:
+            below = "" if a["below_mps"] is None else f" (dwells below {a['below_mps']:g} m/s)"
+            print(f"alpha {a['alpha_deg']:g} deg{below}")
+            print(f"  {'method':<24} {'U_f m/s':>8} {'90 % interval':>17} {'90 % lower':>10}  note")
+            for p in a["predictions"]:
+                iv = p["interval_90_mps"]
+                ivs = "-" if iv is None else f"{iv[0]:.2f} .. {iv[1]:.2f}"
+                print(f"  {p['method']:<24} {fmt(p['flutter_speed_mps']):>8} {ivs:>17} "
+                      f"{fmt(p['lower_bound_90_mps']):>10}  {p['note']}")
+            print("  identified modes: U m/s: f Hz (sd) zeta (sd)")
+            for d in a["identified"]:
+                print(f"  {d['speed_mps']:6.2f}: " + "; ".join(
+                    f"{m['frequency_hz']:.2f} ({m['frequency_hz_sd']:.2f}) {m['damping_ratio']:.4f} "
+                    f"({m['damping_ratio_sd']:.4f})" for m in d["modes"]))
+        for sk in doc["skipped_dwells"]:
+            print(f"skipped: {sk['speed_mps']:g} m/s, alpha {sk['alpha_deg']:g} deg: {sk['reason']}")
+    if not anything:
+        _warn(f"{args.file}: nothing could be predicted: " + "; ".join(
+            f"alpha {a['alpha_deg']:g}: " + " / ".join(f"{p['method']}: {p['note']}" for p in a["predictions"])
+            for a in doc["angles"]))
+        return 2
+    return 0
+
+
 def _rig_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", default=None, metavar="NAME", help="analyse only this rig's runs (default: every run)")
 
@@ -324,6 +367,20 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
     p.set_defaults(func=cmd_flutter)
+    p = sub.add_parser("predict-flutter", help="flutter speed predicted from subcritical dwells (identified modes, "
+                       "Zimmerman-Weissenburger, damping extrapolation, ARMA/Jury, envelope test), 90 % intervals")
+    p.add_argument("file", metavar="FILE", help="MCAP recording of the DAQ")
+    _rig_option(p)
+    p.add_argument("--calibration", required=True, metavar="CAL.json", help="calibration file from 'analysis calibrate'")
+    p.add_argument("--settle-s", type=float, default=5.0, dest="settle_s",
+                   help="time discarded after the fan reaches each set point, s (default 5)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--below", type=float, default=None, metavar="U",
+                       help="predict from the dwells below U m/s (default: every dwell)")
+    group.add_argument("--below-fraction", type=float, default=None, dest="below_fraction", metavar="F",
+                       help="predict from the dwells below F times each angle's highest dwell speed")
+    p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
+    p.set_defaults(func=cmd_predict_flutter)
     p = sub.add_parser("report", help="the paper's figures and a Markdown report")
     p.add_argument("files", nargs="+", metavar="FILE")
     _common(p)

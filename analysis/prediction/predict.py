@@ -90,7 +90,7 @@ def _from_crossing(method: str, zc: ZeroCrossing, speeds: np.ndarray, y: np.ndar
     lower = zc.lower_bound_90_mps
     notes = [note] if note else []
     if zc.speed_mps is None:
-        notes.append("no crossing of the fitted curve within 3 times the highest dwell speed")
+        notes.append("no crossing of the fitted curve within 1.5 times the highest dwell speed")
     if lower is None:
         ok = y - Z_ONE_SIDED_90 * sd > 0.0
         if np.any(ok):
@@ -108,9 +108,9 @@ def _from_crossing(method: str, zc: ZeroCrossing, speeds: np.ndarray, y: np.ndar
 
 
 def _not_enough(method: str, used: Sequence[float], need: int, why: str = "") -> FlutterPrediction:
-    had = ", ".join(f"{u:g}" for u in used) or "none"
+    had = (", ".join(f"{u:g}" for u in used) + " m/s") if len(used) else "none"
     return FlutterPrediction(method, None, None, None, tuple(float(u) for u in used),
-                             f"not enough dwells: {need} needed, {len(used)} usable ({had} m/s){'; ' + why if why else ''}")
+                             f"not enough dwells: {need} needed, {len(used)} usable ({had}){'; ' + why if why else ''}")
 
 
 def _fit_measure(method: str, speeds: np.ndarray, q: np.ndarray, y: np.ndarray, sd: np.ndarray, rho: float,
@@ -131,7 +131,7 @@ def _fit_measure(method: str, speeds: np.ndarray, q: np.ndarray, y: np.ndarray, 
 
 def _damping_extrapolation(crit: ModeTrack | None, rho: float) -> FlutterPrediction:
     if crit is None:
-        return _not_enough("damping_extrapolation", [], 3, "no critical mode tracked")
+        return _not_enough("damping_extrapolation", [], 3, "no critical mode tracked in the dwells")
     return _fit_measure("damping_extrapolation", crit.speeds_mps, crit.dynamic_pressure_pa,
                         crit.values("damping_ratio"), crit.values("damping_ratio_sd"), rho, 3,
                         f"critical mode near {crit.mean_frequency_hz:.1f} Hz")

@@ -1,7 +1,8 @@
 """The stabilisation diagram: which poles recur over model orders, and the physical modes chosen from them.
 
 One concept. A pole at order n is *stable* when a pole at order n - 2 lies within ``freq_tol`` (relative) in
-frequency, ``damping_tol`` (absolute, so that small and negative dampings are judged alike) in damping, and has
+frequency, ``damping_tol`` (absolute, so that small and negative dampings are judged alike) in damping, both
+widened to ``relative_tol`` times ``|zeta|`` for heavily damped modes (whose poles wander more), and has
 a mode-shape MAC above ``mac_min``. The stable poles are clustered by frequency (within ``freq_tol_cluster`` of
 the cluster's median) and shape; a cluster found at ``min_fraction`` of the orders or more is a mode. Its
 representative is the member at the median of its orders, so the order it is evaluated at is a typical one,
@@ -30,6 +31,7 @@ class StabilisationSettings:
     freq_tol_cluster: float = 0.03
     mac_min_cluster: float = 0.8
     min_fraction: float = 0.3
+    relative_tol: float = 0.1
     max_abs_damping: float = 0.6
 
 
@@ -67,8 +69,10 @@ def stabilisation_diagram(poles_by_order: list[Poles], settings: StabilisationSe
             if prev is not None and prev.lam.size:
                 df = np.abs(prev.frequency_hz - f) / f
                 dz = np.abs(prev.damping_ratio - z)
+                ftol = max(settings.freq_tol, settings.relative_tol * abs(z))
+                ztol = max(settings.damping_tol, settings.relative_tol * abs(z))
                 m = mac(p.shapes[:, j:j + 1], prev.shapes)[0]
-                stable = bool(np.any((df < settings.freq_tol) & (dz < settings.damping_tol) & (m > settings.mac_min)))
+                stable = bool(np.any((df < ftol) & (dz < ztol) & (m > settings.mac_min)))
             out.append(StablePole(p.order, f, z, p.shapes[:, j], stable))
         prev = p
     return out

@@ -6,7 +6,9 @@ so far) by the Hungarian algorithm on the cost ``|df| / f + (1 - MAC) / 2`` agai
 an assignment allowed only within ``freq_tol`` in frequency and above ``mac_min`` in MAC; a mode left over
 starts a new track. The *critical* track is, of those seen at two dwells or more with their mean frequency in
 ``band_hz`` (above first bending, holding the mode that goes unstable), the one with the lowest damping at its
-last dwell. Its *partner* for the flutter margin is the track whose frequency gap to it shrinks fastest with
+last dwell, among those seen at half as many dwells as the most seen one or more. A second mode of one dwell within
+``split_tol`` of a mode already assigned there is a split of it (the diagram's two poles for one mode) and is
+dropped, so it cannot start a track of its own. Its *partner* for the flutter margin is the track whose frequency gap to it shrinks fastest with
 dynamic pressure (bending-torsion coalescence), else the nearest in frequency.
 """
 
@@ -56,8 +58,8 @@ class ModeTrack:
         return float(np.nanmean(f)) if np.any(np.isfinite(f)) else math.nan
 
 
-def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, mac_min: float = 0.5
-                ) -> list[ModeTrack]:
+def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, mac_min: float = 0.5,
+                split_tol: float = 0.12) -> list[ModeTrack]:
     """Follow the modes across ``dwells`` (sorted here by speed); tracks sorted by mean frequency."""
     ds = sorted(dwells, key=lambda d: d.speed_mps)
     k = len(ds)
@@ -76,11 +78,14 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
                         cost[a, b] = df + 0.5 * (1.0 - mc)
             rows, cols = linear_sum_assignment(cost)
             assigned = {int(r): int(c) for r, c in zip(rows, cols) if cost[r, c] < 1e6}
+        taken = {b: modes[a] for a, b in assigned.items()}
         for a, m in enumerate(modes):
             if a in assigned:
                 b = assigned[a]
                 tracks[b][i] = m
                 last[b] = m
+            elif any(abs(m.frequency_hz - t.frequency_hz) / t.frequency_hz < split_tol for t in taken.values()):
+                continue  # a split of a mode already assigned at this dwell, not a new mode
             else:
                 row: list[IdentifiedMode | None] = [None] * k
                 row[i] = m
@@ -96,8 +101,10 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
 def critical_track(tracks: Sequence[ModeTrack], band_hz: tuple[float, float] = (15.0, 40.0)) -> ModeTrack | None:
     """The least damped track (at its last dwell) of those seen twice or more in ``band_hz`` (None if none)."""
     best, best_z = None, math.inf
-    for t in tracks:
-        if t.present.sum() < 2 or not band_hz[0] <= t.mean_frequency_hz <= band_hz[1]:
+    inband = [t for t in tracks if t.present.sum() >= 2 and band_hz[0] <= t.mean_frequency_hz <= band_hz[1]]
+    most = max((int(t.present.sum()) for t in inband), default=0)
+    for t in inband:
+        if 2 * int(t.present.sum()) < most:
             continue
         z = t.values("damping_ratio")
         z_last = float(z[np.flatnonzero(np.isfinite(z))[-1]])
