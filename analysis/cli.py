@@ -93,7 +93,7 @@ def _settings(args: argparse.Namespace):
     return AnalysisSettings(highpass_hz=args.highpass_hz, settle_s=args.settle_s, critical_band_hz=band)
 
 
-def _analyse(args: argparse.Namespace):
+def _analyse(args: argparse.Namespace, identify: bool = False):
     from analysis.calibration.io import load_calibration
     from analysis.report.pipeline import analyse_dwells
 
@@ -104,6 +104,7 @@ def _analyse(args: argparse.Namespace):
     results = []
     swept = []
     skipped: list[dict[str, Any]] = []
+    args.identified = []
     for rec in recordings:
         if rec.tunnel is None or rec.accelerometer_v is None:
             continue
@@ -117,6 +118,10 @@ def _analyse(args: argparse.Namespace):
         try:
             results += analyse_dwells(rec, cal, args.thickness_m, _settings(args), on_skipped=on_skipped)
             swept.append(rec)
+            if identify:
+                from analysis.prediction.recording import identify_recording
+
+                args.identified += identify_recording(rec, cal, settle_s=args.settle_s, warn=_warn)[0]
         except AnalysisInputError as exc:
             if "no settled dwell" in str(exc):
                 continue  # e.g. a calibration-only run
@@ -223,8 +228,8 @@ def _write_atomically(path: Path, text: str) -> None:
 def cmd_flutter(args: argparse.Namespace) -> int:
     from analysis.report.pipeline import analyse_flutter
 
-    _, swept, results = _analyse(args)
-    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args))
+    _, swept, results = _analyse(args, identify=True)
+    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args), args.identified)
     if args.json:
         _print_json(_onset_document(angles))
         return 0
@@ -232,11 +237,14 @@ def cmd_flutter(args: argparse.Namespace) -> int:
     def fmt(x: float | None, spec: str = ".2f") -> str:
         return "-" if x is None or not math.isfinite(x) else format(x, spec)
 
-    print(f"{'alpha':>6} {'onset m/s':>10} {'+/-':>5} {'f Hz':>7} {'subcritical m/s':>16}")
+    print(f"{'alpha':>6} {'onset m/s':>10} {'+/-':>5} {'f Hz':>7} {'ZW m/s':>8} {'90 % interval':>15} {'90 % lower':>10}")
     for a in angles:
         o = a.onset
+        zw = a.prediction.prediction("zimmerman_weissenburger") if a.prediction is not None else None
+        iv = "-" if zw is None or zw.interval_90_mps is None else "%.1f .. %.1f" % zw.interval_90_mps
         print(f"{a.alpha_deg:6.2f} {fmt(o.onset_speed_mps):>10} {fmt(o.speed_uncertainty_mps):>5} "
-              f"{fmt(o.onset_frequency_hz):>7} {fmt(a.subcritical.speed_mps):>16}")
+              f"{fmt(o.onset_frequency_hz):>7} {fmt(None if zw is None else zw.flutter_speed_mps):>8} {iv:>15} "
+              f"{fmt(None if zw is None else zw.lower_bound_90_mps):>10}")
     return 0
 
 
@@ -249,8 +257,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     onset_path = Path(args.flutter_json) if args.flutter_json else None
     if onset_path is not None and not onset_path.parent.is_dir():
         raise AnalysisInputError(f"--flutter-json {args.flutter_json}: no such directory {str(onset_path.parent)!r}")
-    cal, swept, results = _analyse(args)
-    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args))
+    cal, swept, results = _analyse(args, identify=True)
+    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args), args.identified)
     if onset_path is not None:  # before the figures: the onset stands even if a figure fails
         _write_atomically(onset_path, strict_json.dumps(_onset_document(angles), indent=1))
         print(f"flutter onset written to {onset_path}")

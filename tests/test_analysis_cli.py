@@ -92,7 +92,11 @@ def test_calibrate_lco_flutter_and_report(files, capsys):
     text = (d / "rep" / "report.md").read_text()
     assert "| 0 | 44 | " in text and "| 3 | 46 | " in text
     pngs = sorted(p.name for p in (d / "rep").glob("*.png"))
-    assert len(pngs) == 9  # the paper's eight and the model-based tip figure
+    # the paper's eight, the model-based tip figure and the tracked critical mode's damping (damping_trend.png),
+    # plus one V-g/V-f figure of the identified modes per angle
+    assert len([p for p in pngs if not p.startswith("vg_vf_")]) == 9
+    assert {f"vg_vf_alpha{a:g}.png" for a in by_alpha} <= set(pngs)
+    assert (d / "rep" / "identification_vs_theory.json").exists()
     for p in (d / "rep").glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({p.name})" in text

@@ -34,7 +34,7 @@ from analysis.prediction.identify import DwellIdentification
 from analysis.prediction.margins import zw_margin_of_modes
 from analysis.prediction.tracking import ModeTrack, coalescing_partner, critical_track, track_modes
 
-__all__ = ["FlutterPrediction", "predict_flutter", "METHODS", "Z_ONE_SIDED_90"]
+__all__ = ["FlutterPrediction", "AnglePrediction", "predict_flutter", "predict_angle", "METHODS", "Z_ONE_SIDED_90"]
 
 Z_ONE_SIDED_90 = 1.2815515655446004
 """The standard normal's 90 % quantile."""
@@ -173,6 +173,48 @@ def _past_onset(d: DwellIdentification, crit: ModeTrack | None) -> bool:
     return m is not None and m.damping_ratio + Z_ONE_SIDED_90 * m.damping_ratio_sd < 0.0
 
 
+@dataclass(frozen=True)
+class AnglePrediction:
+    """One angle's identification and predictions (what the report draws).
+
+    Attributes
+    ----------
+    alpha_deg : float
+    dwells : tuple of DwellIdentification
+        Every dwell of the angle, by speed (also those above ``below_mps``).
+    predictions : tuple of FlutterPrediction
+    critical, partner : ModeTrack or None
+        The critical mode's track and its coalescing partner over the fitted (subcritical) dwells.
+    below_mps : float or None
+    """
+
+    alpha_deg: float
+    dwells: tuple[DwellIdentification, ...]
+    predictions: tuple[FlutterPrediction, ...]
+    critical: ModeTrack | None
+    partner: ModeTrack | None
+    below_mps: float | None = None
+
+    def prediction(self, method: str) -> FlutterPrediction | None:
+        """The prediction of ``method`` (None if not run)."""
+        return next((p for p in self.predictions if p.method == method), None)
+
+    def to_json(self) -> dict:
+        """``{"alpha_deg", "below_mps", "predictions", "identified"}`` (the predict-flutter document's angle)."""
+        return {"alpha_deg": self.alpha_deg, "below_mps": self.below_mps,
+                "predictions": [p.to_json() for p in self.predictions],
+                "identified": [d.to_json() for d in self.dwells]}
+
+
+def predict_angle(dwells: Sequence[DwellIdentification], *, below_mps: float | None = None,
+                  band_hz: tuple[float, float] = (15.0, 40.0), methods: Sequence[str] = METHODS) -> AnglePrediction:
+    """:func:`predict_flutter` with the tracks it used, for one angle's dwells."""
+    preds, crit, partner = _predict(dwells, below_mps, band_hz, methods)
+    ds = tuple(sorted(dwells, key=lambda d: d.speed_mps))
+    alpha = float(np.mean([d.alpha_deg for d in ds])) if ds else math.nan
+    return AnglePrediction(alpha, ds, tuple(preds), crit, partner, below_mps)
+
+
 def predict_flutter(dwells: Sequence[DwellIdentification], *, below_mps: float | None = None,
                     band_hz: tuple[float, float] = (15.0, 40.0),
                     methods: Sequence[str] = METHODS) -> list[FlutterPrediction]:
@@ -194,6 +236,11 @@ def predict_flutter(dwells: Sequence[DwellIdentification], *, below_mps: float |
     list of FlutterPrediction
         One per method, in the order of ``methods``.
     """
+    return _predict(dwells, below_mps, band_hz, methods)[0]
+
+
+def _predict(dwells: Sequence[DwellIdentification], below_mps: float | None, band_hz: tuple[float, float],
+             methods: Sequence[str]) -> tuple[list[FlutterPrediction], ModeTrack | None, ModeTrack | None]:
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}; known: {', '.join(METHODS)}")
@@ -201,7 +248,7 @@ def predict_flutter(dwells: Sequence[DwellIdentification], *, below_mps: float |
     if not ds:
         why = f"no dwell below {below_mps:g} m/s" if below_mps is not None else "no dwell"
         return [FlutterPrediction(m, None, None, None, (), f"not enough dwells: {why} (dwells: {_speeds(dwells)})")
-                for m in methods]
+                for m in methods], None, None
     rho = _density(ds)
     crit_all = critical_track(track_modes(ds), band_hz)
     past = [d for d in ds if _past_onset(d, crit_all)]
@@ -223,7 +270,7 @@ def predict_flutter(dwells: Sequence[DwellIdentification], *, below_mps: float |
             p = FlutterPrediction(p.method, p.flutter_speed_mps, p.interval_90_mps, p.lower_bound_90_mps,
                                   p.dwells_used, "; ".join(x for x in (note_past, p.note) if x))
         out.append(p)
-    return out
+    return out, crit, partner
 
 
 def _noiray(ds: Sequence[DwellIdentification]) -> FlutterPrediction:

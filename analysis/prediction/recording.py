@@ -22,11 +22,11 @@ import numpy as np
 from analysis.calibration.factors import Calibration
 from analysis.inputs.recording import AnalysisInputError, Recording
 from analysis.prediction.identify import DwellIdentification, identify_dwell
-from analysis.prediction.predict import FlutterPrediction, predict_flutter
+from analysis.prediction.predict import AnglePrediction, predict_angle
 from analysis.processing.segmentation import Dwell, find_dwells
 
 __all__ = ["DEFAULT_AIR_DENSITY_KG_M3", "SkippedDwell", "dwell_channels", "identify_recording", "predict_from_recording",
-           "prediction_document"]
+           "prediction_document", "predict_angles", "group_by_alpha"]
 
 DEFAULT_AIR_DENSITY_KG_M3 = 1.225
 
@@ -93,7 +93,7 @@ def identify_recording(recording: Recording, calibration: Calibration, settle_s:
     return out, skipped
 
 
-def _group_by_alpha(dwells: Sequence[DwellIdentification], tol: float = 0.05) -> list[list[DwellIdentification]]:
+def group_by_alpha(dwells: Sequence[DwellIdentification], tol: float = 0.05) -> list[list[DwellIdentification]]:
     groups: list[list[DwellIdentification]] = []
     for d in sorted(dwells, key=lambda d: d.alpha_deg):
         if groups and abs(groups[-1][0].alpha_deg - d.alpha_deg) < tol:
@@ -109,16 +109,21 @@ def prediction_document(dwells: Sequence[DwellIdentification], skipped: Sequence
 
     ``below_fraction`` F uses the dwells below F times the angle's highest dwell speed.
     """
-    angles = []
-    for group in _group_by_alpha(dwells):
+    angles = [a.to_json() for a in predict_angles(dwells, below_mps, below_fraction)]
+    return {"angles": angles, "skipped_dwells": [s.to_json() for s in skipped]}
+
+
+def predict_angles(dwells: Sequence[DwellIdentification], below_mps: float | None = None,
+                   below_fraction: float | None = None, band_hz: tuple[float, float] = (15.0, 40.0)
+                   ) -> list[AnglePrediction]:
+    """:func:`analysis.prediction.predict.predict_angle` per angle of the dwells (grouped within 0.05 deg)."""
+    out = []
+    for group in group_by_alpha(dwells):
         below = below_mps
         if below_fraction is not None:
             below = below_fraction * max(d.speed_mps for d in group)
-        preds: list[FlutterPrediction] = predict_flutter(group, below_mps=below)
-        angles.append({"alpha_deg": float(np.mean([d.alpha_deg for d in group])), "below_mps": below,
-                       "predictions": [p.to_json() for p in preds],
-                       "identified": [d.to_json() for d in group]})
-    return {"angles": angles, "skipped_dwells": [s.to_json() for s in skipped]}
+        out.append(predict_angle(group, below_mps=below, band_hz=band_hz))
+    return out
 
 
 def predict_from_recording(recording: str | Path, calibration, *, below_mps: float | None = None,

@@ -28,7 +28,7 @@ from analysis.report.pipeline import AngleResult, DwellResult
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import Recording
 from analysis.report.figure_data import (dwell_series, dwells_nearest, lco_points, normalised_amplitude_data,
-                                         onset_data)
+                                         onset_data, subcritical_speed)
 from analysis.report.theory import TheoryData
 
 __all__ = ["FigureData", "figure_data", "lco_comparison_rows", "write_report"]
@@ -73,8 +73,11 @@ def figure_data(angles: Sequence[AngleResult]) -> FigureData:
     fd.onset_speed_mps = np.array([_f(a.onset.onset_speed_mps) for a in angles])
     fd.onset_uncertainty_mps = np.array([_f(a.onset.speed_uncertainty_mps) for a in angles])
     fd.onset_frequency_hz = np.array([_f(a.onset.onset_frequency_hz) for a in angles])
-    fd.subcritical_mps = np.array([_f(a.subcritical.speed_mps) for a in angles])
+    fd.subcritical_mps = np.array([_f(_subcritical_speed(a)) for a in angles])
     return fd
+
+
+_subcritical_speed = subcritical_speed
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -124,6 +127,54 @@ def lco_comparison_rows(dwells: Sequence[DwellResult], theory: TheoryData) -> li
                                                          c["theory_amplitude_tip_over_h"])
         rows.append(row)
     return rows
+
+
+def _model_branch_of(theory: TheoryData, alpha_deg: float, track) -> tuple[np.ndarray, np.ndarray] | None:
+    """The model's damping over speed of the branch nearest in frequency to the tracked mode (None: no sweep)."""
+    sw = theory.sweep_at(alpha_deg)
+    if sw is None:
+        return None
+    f = track.values("frequency_hz")
+    votes = []
+    for u, fi in zip(track.speeds_mps, f):
+        at = theory.modes_at(alpha_deg, float(u))
+        if at is not None and math.isfinite(fi):
+            votes.append(int(np.argmin(np.abs(at[0] - fi))))
+    if not votes:
+        return None
+    k = max(set(votes), key=votes.count)
+    return sw.speeds_mps, sw.damping_ratio[:, k]
+
+
+def identification_theory_rows(angles: Sequence[AngleResult], theory: TheoryData) -> list[dict]:
+    """Per angle and dwell, each identified mode beside the model's nearest branch at the same speed and angle.
+
+    Keys per mode: ``frequency_hz``, ``frequency_hz_sd``, ``damping_ratio``, ``damping_ratio_sd``, and, when the
+    theory holds a root sweep covering the speed, ``model_branch`` (1-based), ``model_frequency_hz``,
+    ``model_damping_ratio`` and ``damping_error_over_sd`` (identified minus model, in sds); else those are null.
+    """
+    out = []
+    for a in angles:
+        if a.prediction is None:
+            continue
+        rows = []
+        for d in a.prediction.dwells:
+            at = theory.modes_at(a.alpha_deg, d.speed_mps)
+            modes = []
+            for m in d.modes:
+                row = m.to_json() | {"model_branch": None, "model_frequency_hz": None, "model_damping_ratio": None,
+                                     "damping_error_over_sd": None}
+                if at is not None:
+                    k = int(np.argmin(np.abs(at[0] - m.frequency_hz)))
+                    zm = float(at[1][k])
+                    row |= {"model_branch": k + 1, "model_frequency_hz": float(at[0][k]), "model_damping_ratio": zm,
+                            "damping_error_over_sd": (m.damping_ratio - zm) / m.damping_ratio_sd
+                            if m.damping_ratio_sd > 0 else None}
+                modes.append(row)
+            rows.append({"speed_mps": d.speed_mps, "modes": modes})
+        out.append({"alpha_deg": a.alpha_deg, "dwells": rows,
+                    "predictions": [q.to_json() for q in a.prediction.predictions]})
+    return out
 
 
 def write_report(
@@ -219,8 +270,39 @@ def write_report(
     save(plots.plot_flutter_frequency(od, theory.flutter), "fig11_flutter_frequency.png",
          "Flutter frequency versus angle (cf. Fig. 11): the LCO frequency at the first LCO dwell, at the "
          "accelerometer, beside the theory's linear flutter frequency.")
-    save(plots.plot_damping_trend(fd.damping, fd.damping_fits), "damping_trend.png",
-         "Critical-mode damping from the turbulence response below flutter, and its extrapolation to zero.")
+    predicted = [a for a in angles if a.prediction is not None]
+    if predicted:
+        crit, crit_model, preds = {}, {}, {}
+        for a in predicted:
+            p = a.prediction
+            preds[a.alpha_deg] = [(q.method, q.flutter_speed_mps, q.interval_90_mps, q.lower_bound_90_mps)
+                                  for q in p.predictions]
+            if p.critical is not None:
+                ok = p.critical.present
+                crit[a.alpha_deg] = (p.critical.speeds_mps[ok], p.critical.values("damping_ratio")[ok],
+                                     p.critical.values("damping_ratio_sd")[ok])
+                branch = _model_branch_of(theory, a.alpha_deg, p.critical)
+                if branch is not None:
+                    crit_model[a.alpha_deg] = branch
+        save(plots.plot_critical_damping(crit, crit_model, preds), "damping_trend.png",
+             "The critical mode's damping ratio (SSI-cov on both channels, tracked across dwells by frequency and "
+             "mode shape) with 90 % error bars (block bootstrap), the model's damping of the same branch at the same "
+             "speeds and angle (dashed, when the theory holds a root sweep), and the Zimmerman-Weissenburger and "
+             "damping-fit predictions with their 90 % intervals on the zero line.")
+        for a in predicted:
+            ident = [(d.speed_mps, m.frequency_hz, m.frequency_hz_sd, m.damping_ratio, m.damping_ratio_sd)
+                     for d in a.prediction.dwells for m in d.modes]
+            sw = theory.sweep_at(a.alpha_deg)
+            model = None if sw is None else (sw.speeds_mps, sw.frequency_hz, sw.damping_ratio)
+            save(plots.plot_vg_vf(a.alpha_deg, ident, model), f"vg_vf_alpha{a.alpha_deg:g}.png",
+                 f"Identified modes (90 % error bars) beside the model's V-g and V-f curves at alpha = "
+                 f"{a.alpha_deg:g} deg" + ("" if sw is not None else " (no root sweep in the theory: add "
+                                           "`tunnel-sim flutter --sweep --json` output to the theory directory)") + ".")
+        (out / "identification_vs_theory.json").write_text(
+            strict_json.dumps({"angles": identification_theory_rows(predicted, theory)}, indent=1), encoding="utf-8")
+    else:
+        save(plots.plot_damping_trend(fd.damping, fd.damping_fits), "damping_trend.png",
+             "Critical-mode damping from the turbulence response below flutter, and its extrapolation to zero.")
 
     comparison = lco_comparison_rows(dwells, theory)
     (out / "lco_comparison.json").write_text(strict_json.dumps({"dwells": comparison}, indent=1), encoding="utf-8")
@@ -302,7 +384,8 @@ def write_report(
               "the flutter speed lies between the last stable dwell and it (one speed step: the sweep's resolution), "
               "so the onset reads up to one step high. +/-: half that step and the turbulence's speed RMS in "
               "quadrature. "
-              "Subcritical: critical-mode damping from the turbulence response, straight line to zero damping. "
+              "Subcritical: the Zimmerman-Weissenburger prediction from the identified dwells (next section; "
+              "without identification, the critical-mode damping's straight line to zero). "
               "Growing dwells used: the onset's LCO dwells whose envelope was still growing (an LCO, not yet "
               f"settled). Theory flutter speed: {theory.flutter_model or 'unstated'} aerodynamics, zero in-plane "
               "restraint.", "",
@@ -312,15 +395,31 @@ def write_report(
               "growing dwells used |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for a in angles:
-        o, s = a.onset, a.subcritical
+        o = a.onset
         grown = ", ".join(f"{u:g}" for u in o.growing_speeds_mps) + " m/s" if o.used_growing_dwells else "none"
         bracket = (f"{_fmt(o.last_stable_speed_mps)} .. {_fmt(o.onset_speed_mps)}"
                    if o.onset_speed_mps is not None and o.last_stable_speed_mps is not None else
                    (f"<= {_fmt(o.onset_speed_mps)}" if o.onset_speed_mps is not None else "-"))
         lines.append(f"| {a.alpha_deg:g} | {_fmt(o.onset_speed_mps)} | {_fmt(o.speed_uncertainty_mps, 2)} | "
-                     f"{_fmt(o.last_stable_speed_mps)} | {bracket} | {_fmt(o.onset_frequency_hz)} | {_fmt(s.speed_mps)} | "
+                     f"{_fmt(o.last_stable_speed_mps)} | {bracket} | {_fmt(o.onset_frequency_hz)} | {_fmt(_subcritical_speed(a))} | "
                      f"{_fmt(theory.flutter_speed_at(a.alpha_deg))} | {_fmt(_flutter_frequency_at(theory, a.alpha_deg))} | "
                      f"{grown} |")
+    if any(a.prediction is not None for a in angles):
+        lines += ["", "## Flutter predictions from the identified dwells", "",
+                  "Each dwell's modes by covariance-driven SSI on both channels (stabilisation diagram, block-bootstrap "
+                  "sds), tracked across dwells; each method fitted in dynamic pressure and weighted by those sds "
+                  "(docs/CLEARANCE.md, Methods). No crossing: no speed, and the 90 % lower bound still. Per dwell and "
+                  "mode beside the model's: `identification_vs_theory.json`.", "",
+                  "| alpha (deg) | method | flutter speed (m/s) | 90 % interval (m/s) | 90 % lower bound (m/s) | "
+                  "dwells used (m/s) | note |", "|---|---|---|---|---|---|---|"]
+        for a in angles:
+            if a.prediction is None:
+                continue
+            for q in a.prediction.predictions:
+                iv = "-" if q.interval_90_mps is None else f"{q.interval_90_mps[0]:.1f} .. {q.interval_90_mps[1]:.1f}"
+                used = ", ".join(f"{u:g}" for u in q.dwells_used) or "none"
+                lines.append(f"| {a.alpha_deg:g} | {q.method} | {_fmt(q.flutter_speed_mps)} | {iv} | "
+                             f"{_fmt(q.lower_bound_90_mps)} | {used} | {q.note.replace('|', '/')} |")
     lines += ["", "## Dwells", "",
               f"Amplitude: median per-cycle half peak-to-peak of the displacement at the accelerometer {acc_text}, "
               "from the integrated accelerometer; RMS-based: sqrt(2) x RMS of the fundamental's band. LCO if the "

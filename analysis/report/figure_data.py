@@ -259,6 +259,25 @@ def _f(x: float | None) -> float:
     return math.nan if x is None else float(x)
 
 
+def subcritical_speed(a: AngleResult) -> float | None:
+    """The angle's subcritical estimate, m/s: the Zimmerman-Weissenburger prediction when the dwells were
+    identified (None when it sees no crossing), else the damping line's zero."""
+    if a.prediction is not None:
+        zw = a.prediction.prediction("zimmerman_weissenburger")
+        return None if zw is None else zw.flutter_speed_mps
+    return a.subcritical.speed_mps
+
+
+def subcritical_uncertainty(a: AngleResult) -> float | None:
+    """Its standard uncertainty, m/s: for the ZW prediction the 90 % interval's width / (2 x 1.645) (None when the
+    interval is unbounded), else the damping line's."""
+    if a.prediction is not None:
+        zw = a.prediction.prediction("zimmerman_weissenburger")
+        iv = None if zw is None else zw.interval_90_mps
+        return None if iv is None else (iv[1] - iv[0]) / (2.0 * 1.6448536269514722)
+    return a.subcritical.speed_uncertainty_mps
+
+
 def onset_data(angles: Sequence[AngleResult]) -> OnsetData:
     """Figs. 10 and 11's data from the per-angle results."""
     return OnsetData(
@@ -267,8 +286,8 @@ def onset_data(angles: Sequence[AngleResult]) -> OnsetData:
         np.array([_f(a.onset.last_stable_speed_mps) for a in angles]),
         np.array([_f(a.onset.speed_uncertainty_mps) for a in angles]),
         np.array([_f(a.onset.onset_frequency_hz) for a in angles]),
-        np.array([_f(a.subcritical.speed_mps) for a in angles]),
-        np.array([_f(a.subcritical.speed_uncertainty_mps) for a in angles]),
+        np.array([_f(subcritical_speed(a)) for a in angles]),
+        np.array([_f(subcritical_uncertainty(a)) for a in angles]),
     )
 
 

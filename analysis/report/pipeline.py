@@ -30,6 +30,8 @@ from analysis.processing.onset import OnsetEstimate, SubcriticalEstimate, flutte
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import AnalysisInputError, Recording
 from analysis.processing.segmentation import Dwell, find_dwells, find_wind_off
+from analysis.prediction.identify import DwellIdentification
+from analysis.prediction.predict import AnglePrediction, predict_angle
 from analysis.processing.spectra import dominant_peak
 from analysis.report.theory import TheoryData
 
@@ -238,6 +240,9 @@ class AngleResult:
         Critical-mode damping per subcritical dwell.
     dwells : tuple of DwellResult
         The angle's dwells sorted by speed.
+    prediction : AnglePrediction or None
+        The identified modes and every method's flutter prediction (:mod:`analysis.prediction`), when the
+        dwells were identified.
     """
 
     alpha_deg: float
@@ -245,9 +250,43 @@ class AngleResult:
     subcritical: SubcriticalEstimate
     damping: tuple[tuple[float, DampingEstimate | None], ...]
     dwells: tuple[DwellResult, ...]
+    prediction: AnglePrediction | None = None
 
     def to_json(self) -> dict:
-        """The ``analysis flutter --json`` record of this angle (keys fixed by the issue, plus extras)."""
+        """The ``analysis flutter --json`` record of this angle (keys fixed by the issue, plus extras).
+
+        With a prediction, ``subcritical_estimate_mps`` is the Zimmerman-Weissenburger prediction (null when it
+        sees no crossing) with its ``subcritical_estimate_interval_90_mps`` and
+        ``subcritical_estimate_lower_bound_90_mps``, ``critical_mode_damping`` is the tracked critical mode with
+        its sd, and ``predictions`` / ``identified`` are those of ``analysis predict-flutter``; the straight line
+        through one channel's damping stays as ``damping_line_estimate_mps``.
+        """
+        s = self.subcritical
+        doc = self._line_json()
+        p = self.prediction
+        if p is None:
+            return doc
+        zw = p.prediction("zimmerman_weissenburger")
+        doc["damping_line_estimate_mps"] = s.speed_mps
+        doc["subcritical_estimate_method"] = "zimmerman_weissenburger"
+        doc["subcritical_estimate_mps"] = None if zw is None else zw.flutter_speed_mps
+        iv = None if zw is None else zw.interval_90_mps
+        doc["subcritical_estimate_interval_90_mps"] = None if iv is None else list(iv)
+        doc["subcritical_estimate_uncertainty_mps"] = None if iv is None else 0.5 * (iv[1] - iv[0])
+        doc["subcritical_estimate_lower_bound_90_mps"] = None if zw is None else zw.lower_bound_90_mps
+        doc["subcritical_speeds_fitted_mps"] = [] if zw is None else list(zw.dwells_used)
+        crit = p.critical
+        if crit is not None:
+            doc["critical_mode_damping"] = [
+                {"speed_mps": float(u), "damping_ratio": None if m is None else m.damping_ratio,
+                 "damping_ratio_sd": None if m is None else m.damping_ratio_sd,
+                 "frequency_hz": None if m is None else m.frequency_hz}
+                for u, m in zip(crit.speeds_mps, crit.modes)]
+        doc["predictions"] = [q.to_json() for q in p.predictions]
+        doc["identified"] = [d.to_json() for d in p.dwells]
+        return doc
+
+    def _line_json(self) -> dict:
         o, s = self.onset, self.subcritical
         return {
             "alpha_deg": self.alpha_deg,
@@ -421,6 +460,7 @@ def analyse_flutter(
     results: list[DwellResult],
     turbulence_intensity: float | None = None,
     settings: AnalysisSettings = AnalysisSettings(),
+    identified: list[DwellIdentification] | None = None,
 ) -> list[AngleResult]:
     """Onset and subcritical estimate per angle of attack, from analysed dwells (of one or more recordings).
 
@@ -432,6 +472,9 @@ def analyse_flutter(
         sigma_u / U for the onset's speed uncertainty (default: the measured speed scatter of the dwells;
         the CLI passes the run description's ``tunnel.turbulence.intensity``).
     settings : AnalysisSettings
+    identified : list of DwellIdentification, optional
+        The dwells' identifications (:func:`analysis.prediction.recording.identify_recording`): each angle then
+        carries its :class:`AnglePrediction` (critical band ``settings.critical_band_hz``).
 
     Returns
     -------
@@ -459,5 +502,11 @@ def analyse_flutter(
         sub = zero_damping_speed(
             [u for u, _ in damping], [float("nan") if d is None else d.damping_ratio for _, d in damping], settings.n_fit
         )
-        out.append(AngleResult(float(np.mean([r.dwell.alpha_deg for r in group])), onset, sub, tuple(damping), tuple(group)))
+        alpha = float(np.mean([r.dwell.alpha_deg for r in group]))
+        pred = None
+        if identified is not None:
+            mine = [d for d in identified if abs(d.alpha_deg - alpha) < settings.alpha_tolerance_deg]
+            if mine:
+                pred = predict_angle(mine, band_hz=settings.critical_band_hz)
+        out.append(AngleResult(alpha, onset, sub, tuple(damping), tuple(group), pred))
     return out

@@ -15,6 +15,8 @@ plot_lco_frequency        LCO frequency versus speed per angle                  
 plot_flutter_speed        flutter speed versus angle                             Fig. 10
 plot_flutter_frequency    flutter frequency versus angle                         Fig. 11
 plot_damping_trend        critical-mode damping versus speed, extrapolated       (beyond the paper)
+plot_critical_damping     tracked critical mode's damping with 90 % bars         (beyond the paper)
+plot_vg_vf                identified modes beside the model's V-g and V-f        (beyond the paper)
 ========================  =====================================================  ================
 """
 
@@ -44,6 +46,8 @@ __all__ = [
     "plot_flutter_speed",
     "plot_flutter_frequency",
     "plot_damping_trend",
+    "plot_critical_damping",
+    "plot_vg_vf",
     "save_figure",
 ]
 
@@ -315,6 +319,89 @@ def plot_damping_trend(data: Mapping[float, tuple[np.ndarray, np.ndarray]],
     ax.set_ylabel("critical-mode damping ratio")
     ax.set_title("Subcritical damping from turbulence response, extrapolated to zero")
     _legend(ax, fontsize=7)
+    return fig
+
+
+_Z90 = 1.6448536269514722  # two-sided 90 %: +-1.645 sd
+
+
+def plot_critical_damping(data: Mapping[float, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                          theory: Mapping[float, tuple[np.ndarray, np.ndarray]] | None = None,
+                          predictions: Mapping[float, Sequence[tuple[str, float | None, tuple[float, float] | None,
+                                                                     float | None]]] | None = None) -> Figure:
+    """The tracked critical mode's damping ratio per angle with 90 % error bars, beside the model's, and the
+    predicted flutter speeds on the zero line.
+
+    Parameters
+    ----------
+    data : {alpha: (speeds_mps, damping_ratio, damping_ratio_sd)}
+    theory : {alpha: (speeds_mps, model damping ratio of the same branch)}, optional
+    predictions : {alpha: [(method, speed_mps or None, interval_90 or None, lower_bound_90 or None)]}, optional
+    """
+    fig, ax = _figure()
+    _per_alpha(ax, {a: (u, z) for a, (u, z, _) in data.items()}, {a: _Z90 * sd for a, (_, _, sd) in data.items()},
+               fmt="", label="identified (90 % bars)")
+    for alpha, (u, z) in (theory or {}).items():
+        ax.plot(u, z, "--", lw=1.0, color=color_for(alpha), label=f"model, alpha = {alpha:g} deg")
+    styles = {"zimmerman_weissenburger": ("v", "ZW"), "damping_extrapolation": ("^", "damping fit")}
+    for alpha, preds in (predictions or {}).items():
+        for method, speed, interval, lower in preds:
+            if method not in styles:
+                continue
+            mk, name = styles[method]
+            if speed is not None:
+                xerr = None if interval is None else [[speed - interval[0]], [interval[1] - speed]]
+                ax.errorbar([speed], [0.0], xerr=xerr, fmt=mk, ms=7, mfc="none", capsize=3, color=color_for(alpha),
+                            label=f"{name} prediction (90 %), alpha = {alpha:g} deg")
+                if interval is None and lower is not None:
+                    ax.plot([lower, speed], [0.0, 0.0], "-", lw=2.0, color=color_for(alpha), alpha=0.5,
+                            label=f"{name}: 90 % lower bound (interval unbounded above), alpha = {alpha:g} deg")
+            elif lower is not None:
+                ax.plot([lower], [0.0], ">", ms=7, color=color_for(alpha), mfc="none",
+                        label=f"{name}: no crossing, 90 % lower bound, alpha = {alpha:g} deg")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("flow speed U (m/s)")
+    ax.set_ylabel("critical-mode damping ratio")
+    ax.set_title("Tracked critical mode (SSI-cov), its 90 % error bars and the predictions")
+    _legend(ax, fontsize=6)
+    return fig
+
+
+def plot_vg_vf(alpha_deg: float, identified: Sequence[tuple[float, float, float, float, float]],
+               model: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+               max_frequency_hz: float = 100.0) -> Figure:
+    """Identified modes beside the model's V-g and V-f curves at one angle.
+
+    Parameters
+    ----------
+    alpha_deg : float
+    identified : sequence of (speed_mps, frequency_hz, frequency_hz_sd, damping_ratio, damping_ratio_sd)
+    model : (speeds_mps (m,), frequency_hz (m, n), damping_ratio (m, n)), optional
+    """
+    from matplotlib.figure import Figure as _Figure
+
+    fig = _Figure(figsize=(6.4, 7.0))
+    ax_g, ax_f = fig.subplots(2, 1, sharex=True)
+    if model is not None:
+        u, f, z = model
+        for k in range(f.shape[1]):
+            if np.nanmin(f[:, k]) > max_frequency_hz:
+                continue
+            ax_g.plot(u, z[:, k], "--", lw=1.0, color=f"C{k % 10}", label=f"model branch {k + 1}")
+            ax_f.plot(u, f[:, k], "--", lw=1.0, color=f"C{k % 10}")
+    if identified:
+        a = np.array(identified, dtype=float)
+        ax_g.errorbar(a[:, 0], a[:, 3], yerr=_Z90 * a[:, 4], fmt="o", ms=4, capsize=2, color="k",
+                      label="identified (90 % bars)")
+        ax_f.errorbar(a[:, 0], a[:, 1], yerr=_Z90 * a[:, 2], fmt="o", ms=4, capsize=2, color="k")
+    ax_g.axhline(0.0, color="k", lw=0.8)
+    ax_g.set_ylabel("damping ratio")
+    ax_g.set_ylim(-0.1, 0.6)
+    ax_f.set_ylabel("frequency (Hz)")
+    ax_f.set_ylim(0.0, max_frequency_hz)
+    ax_f.set_xlabel("flow speed U (m/s)")
+    ax_g.set_title(f"V-g and V-f at alpha = {alpha_deg:g} deg: identified modes and the model")
+    _legend(ax_g, fontsize=6)
     return fig
 
 

@@ -11,6 +11,10 @@ one file given) is walked, and every JSON object found anywhere in it that has a
   ``frequency_at_point_hz``, ``tip_over_point_ratio``, with the document's ``point_m`` / ``point_label``
   saying where; ``amplitude_tip_over_h`` is preferred to ``amplitude_over_h`` when both are given).
 
+- a **root sweep** (``tunnel-sim flutter --sweep --json``): ``alpha_deg`` and ``sweep`` = ``{"speeds_mps": [m],
+  "frequency_hz": [m][n], "damping_ratio": [m][n]}``, the model's structural roots tracked over speed: the V-g
+  and V-f curves the identified modes are set beside (:meth:`TheoryData.modes_at`).
+
 Objects holding parallel lists of those keys (``{"alpha_deg": 2, "speed_mps": [...], "amplitude_over_h":
 [...]}``) are expanded element-wise. Anything else is ignored; a directory without any such record is an
 error. This reads ``theory.json`` of ``tunnel-sim theory`` (``{"flutter": [FlutterRecord...], "lco":
@@ -31,7 +35,8 @@ from analysis.inputs.aero_options import aero_options_from_toml
 from analysis.inputs.recording import AnalysisInputError
 from daq.wire import strict_json
 
-__all__ = ["FlutterCurve", "LcoCurve", "LcoTheoryAt", "TheoryData", "theory_from_objects", "load_theory"]
+__all__ = ["FlutterCurve", "LcoCurve", "LcoTheoryAt", "RootSweepCurve", "TheoryData", "theory_from_objects",
+           "load_theory"]
 
 _FLUTTER_SPEED_KEYS = ("flutter_speed_mps", "onset_speed_mps", "speed_mps")
 _FLUTTER_FREQ_KEYS = ("flutter_frequency_hz", "onset_frequency_hz", "frequency_hz")
@@ -82,6 +87,28 @@ class LcoCurve:
 
 
 @dataclass(frozen=True)
+class RootSweepCurve:
+    """The model's structural roots over speed at one angle (V-g, V-f).
+
+    Attributes
+    ----------
+    alpha_deg : float
+    speeds_mps : ndarray, shape (m,)
+        Increasing.
+    frequency_hz, damping_ratio : ndarray, shape (m, n)
+        Per speed and branch (branch: in-vacuo mode order).
+    modal_damping : float or None
+        The structural modal damping the model used.
+    """
+
+    alpha_deg: float
+    speeds_mps: np.ndarray
+    frequency_hz: np.ndarray
+    damping_ratio: np.ndarray
+    modal_damping: float | None = None
+
+
+@dataclass(frozen=True)
 class LcoTheoryAt:
     """The theory's LCO at one angle and speed (interpolated in speed on its curve).
 
@@ -125,6 +152,26 @@ class TheoryData:
     lco_model: str | None = None
     flutter_model: str | None = None
     aero_options: tuple[str, ...] | None = None
+    sweeps: tuple[RootSweepCurve, ...] = ()
+
+    def sweep_at(self, alpha_deg: float, alpha_tol_deg: float = 0.05) -> RootSweepCurve | None:
+        """The root sweep at this angle (None if the theory has none)."""
+        for c in self.sweeps:
+            if abs(c.alpha_deg - alpha_deg) < alpha_tol_deg:
+                return c
+        return None
+
+    def modes_at(self, alpha_deg: float, speed_mps: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The model's modal frequencies (Hz) and damping ratios at this angle and speed, each shape (n,).
+
+        Linear in speed between the sweep's points; None outside its range or without a sweep at the angle.
+        """
+        c = self.sweep_at(alpha_deg)
+        if c is None or c.speeds_mps.size == 0 or not c.speeds_mps[0] - 1e-6 <= speed_mps <= c.speeds_mps[-1] + 1e-6:
+            return None
+        f = np.array([np.interp(speed_mps, c.speeds_mps, c.frequency_hz[:, k]) for k in range(c.frequency_hz.shape[1])])
+        z = np.array([np.interp(speed_mps, c.speeds_mps, c.damping_ratio[:, k]) for k in range(c.damping_ratio.shape[1])])
+        return f, z
 
     def point_matches(self, position_m: tuple[float, float] | None, tol_m: float = 1e-3) -> bool:
         """The LCO curves carry the response at ``position_m`` (within ``tol_m``)."""
@@ -235,6 +282,7 @@ def theory_from_objects(objects: list[Any], sources: tuple[str, ...] = ()) -> Th
     flutter: dict[str, list[tuple[float, float, float]]] = {}
     lco: dict[float, dict[float, tuple[float, ...]]] = {}
     meta: dict[str, Any] = {}
+    sweeps: dict[float, RootSweepCurve] = {}
     for doc in objects:
         if isinstance(doc, dict):
             for key in ("point_m", "point_label", "lco_model", "flutter_model"):
@@ -246,6 +294,9 @@ def theory_from_objects(objects: list[Any], sources: tuple[str, ...] = ()) -> Th
         for obj in _walk(doc):
             if "alpha_deg" not in obj:
                 continue
+            sweep = _sweep_of(obj)
+            if sweep is not None:
+                sweeps.setdefault(round(sweep.alpha_deg, 6), sweep)
             for rec in _expand(obj):
                 alpha = rec.get("alpha_deg")
                 if not _finite(alpha):
@@ -286,7 +337,27 @@ def theory_from_objects(objects: list[Any], sources: tuple[str, ...] = ()) -> Th
                       str(meta["point_label"]) if "point_label" in meta else None,
                       str(meta["lco_model"]) if "lco_model" in meta else None,
                       str(meta["flutter_model"]) if "flutter_model" in meta else None,
-                      meta.get("aero_options"))
+                      meta.get("aero_options"), tuple(sweeps[a] for a in sorted(sweeps)))
+
+
+def _sweep_of(obj: dict) -> RootSweepCurve | None:
+    """A :class:`RootSweepCurve` from ``{"alpha_deg", "sweep": {...}}``, None if it is not a well-formed one."""
+    sw = obj.get("sweep")
+    alpha = obj.get("alpha_deg")
+    if not isinstance(sw, dict) or not _finite(alpha):
+        return None
+    try:
+        u = np.asarray(sw.get("speeds_mps"), dtype=float)
+        f = np.asarray(sw.get("frequency_hz"), dtype=float)
+        z = np.asarray(sw.get("damping_ratio"), dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if u.ndim != 1 or u.size < 2 or f.shape != z.shape or f.ndim != 2 or f.shape[0] != u.size:
+        return None
+    if not (np.all(np.isfinite(u)) and np.all(np.diff(u) > 0)):
+        return None
+    zeta = obj.get("modal_damping")
+    return RootSweepCurve(float(alpha), u, f, z, float(zeta) if _finite(zeta) else None)
 
 
 def load_theory(path: str | Path) -> TheoryData:
@@ -308,9 +379,9 @@ def load_theory(path: str | Path) -> TheoryData:
         except (OSError, ValueError) as exc:  # unreadable, bad syntax, a key twice, NaN
             raise AnalysisInputError(f"{f}: cannot read theory JSON: {exc}") from None
     data = theory_from_objects(docs, tuple(str(f) for f in files))
-    if not data.flutter and not data.lco:
+    if not data.flutter and not data.lco and not data.sweeps:
         raise AnalysisInputError(
-            f"{path}: no flutter (alpha_deg + flutter_speed_mps) or LCO (alpha_deg + speed_mps + amplitude_over_h) "
-            "record in the theory files"
+            f"{path}: no flutter (alpha_deg + flutter_speed_mps), LCO (alpha_deg + speed_mps + amplitude_over_h) or "
+            "root-sweep (alpha_deg + sweep) record in the theory files"
         )
     return data
