@@ -66,7 +66,7 @@ def jury_determinant(a: np.ndarray) -> float:
     return float(np.linalg.det(x - y))
 
 
-def stability_parameter(y: np.ndarray, sample_rate_hz: float, order: int = 12, channel: int = -1
+def stability_parameter(y: np.ndarray, sample_rate_hz: float, order: int = 4, channel: int = -1
                         ) -> tuple[float, float]:
     """The Jury stability parameter of the AR(``order``) model of one channel, and its sd.
 
@@ -77,6 +77,9 @@ def stability_parameter(y: np.ndarray, sample_rate_hz: float, order: int = 12, c
     sample_rate_hz : float
         Unused by the parameter itself (it is per sample); kept so the call names its rate.
     order : int
+        p; default 4, twice the two coupling modes (the Matsuzaki-Ando choice: the AR part of ARMA(2m, 2m-1)
+        for m = 2 modes). On one ROM recording at 0 deg (20-40 m/s, 30 s dwells) higher orders did not extrapolate
+        to a crossing at all (docs/CLEARANCE.md gives the table): the parameter then carries every mode's pairs.
     channel : int
         Which channel (default the last: the strain gauge in the recording's order).
 
