@@ -122,3 +122,38 @@ def test_no_crossing_gives_none_and_still_a_lower_bound():
     assert de.flutter_speed_mps is None
     assert de.lower_bound_90_mps is not None and de.lower_bound_90_mps >= 32.0
     assert math.isfinite(de.lower_bound_90_mps)
+
+
+def test_zw_interval_coverage_on_the_models_roots_with_identification_noise(setup):
+    """200 synthetic angles: the model's roots (ROM, 0 deg) at 30..38 m/s perturbed by Gaussian noise of the sizes
+    identified on a ROM recording (mode 1: f sd 0.4 Hz, zeta sd 0.04; mode 2: f sd 0.2 Hz, zeta sd 0.006), each
+    dwell carrying those sds. Measured: the 90 % interval (or, when unbounded above, the lower bound) covers U_f in
+    0.91 of them, the 90 % lower bound is below U_f in 0.93; 70 % of them see a crossing at all."""
+    from tunnel_sim.aeroelastic import root_sweep
+    from tunnel_sim.aeroelastic.solvers.theory import flutter_record
+
+    u_f = flutter_record(setup, 0.0, "zero", 0.04, "rom", (20.0, 80.0), max_frequency_hz=60.0).flutter_speed_mps
+    sweep = root_sweep(setup.model("rom"), np.arange(30.0, 0.9 * u_f, 2.0))
+    f_true = np.abs(sweep.lam[:, :2]) / (2 * np.pi)
+    z_true = -sweep.lam[:, :2].real / np.abs(sweep.lam[:, :2])
+    sd_f, sd_z = np.array([0.4, 0.2]), np.array([0.04, 0.006])
+    rng = np.random.default_rng(11)
+    cover = below = crossed = 0
+    n = 200
+    for _ in range(n):
+        dwells = []
+        for i, u in enumerate(sweep.speeds_mps):
+            f = f_true[i] + sd_f * rng.standard_normal(2)
+            z = z_true[i] + sd_z * rng.standard_normal(2)
+            dwells.append(_dwell(u, [_mode(f[0], z[0], sd_f[0], sd_z[0], (1.0, 1.0)),
+                                     _mode(f[1], z[1], sd_f[1], sd_z[1], (1.0, -1.0))]))
+        (p,) = predict_flutter(dwells, methods=["zimmerman_weissenburger"])
+        crossed += p.flutter_speed_mps is not None
+        if p.interval_90_mps is not None:
+            cover += p.interval_90_mps[0] <= u_f <= p.interval_90_mps[1]
+        elif p.lower_bound_90_mps is not None:
+            cover += p.lower_bound_90_mps <= u_f
+        below += p.lower_bound_90_mps is not None and p.lower_bound_90_mps <= u_f
+    print(f"ZW coverage {cover / n:.3f}, lower bound below U_f {below / n:.3f}, crossing found {crossed / n:.2f}")
+    assert 0.82 <= cover / n <= 0.98
+    assert 0.82 <= below / n <= 0.98
