@@ -31,9 +31,9 @@ def test_dwells_past_the_onset_give_the_json_shape_and_not_enough_dwells_with_ex
         assert set(p) >= {"method", "flutter_speed_mps", "interval_90_mps", "lower_bound_90_mps", "dwells_used"}
         assert p["flutter_speed_mps"] is None  # nothing from too little data
     zw = methods["zimmerman_weissenburger"]
-    assert "not enough dwells" in zw["note"] and "past the onset" in zw["note"] and "46, 48, 50, 52 m/s" in zw["note"]
-    # the envelope test sees the LCOs of the sample (ROM U_f 44.1 m/s)
-    assert "46: lco" in methods["noiray_envelope"]["note"]
+    assert "not enough dwells" in zw["note"] and "past the onset" in zw["note"] and "48, 50, 52 m/s" in zw["note"]
+    # the envelope test sees the LCOs of the sample (ROM U_f 44.1 m/s; 46 m/s is undecided in its 7 s)
+    assert "48: lco" in methods["noiray_envelope"]["note"] and "50: lco" in methods["noiray_envelope"]["note"]
     speeds = [d["speed_mps"] for d in angle["identified"]]
     assert speeds == sorted(speeds) and 46.0 in speeds
     for d in angle["identified"]:

@@ -60,7 +60,7 @@ def test_damping_sd_covers_the_truth_over_seeded_records():
     """Coverage of the block-bootstrap sd: |zeta_hat - zeta| < 1.645 sd should hold in about 90 % of records.
 
     40 seeded 30 s records of three modes (the critical one 27 Hz at 0.04 between a heavily damped bending
-    mode and a 35 Hz mode), 5 % noise. Measured: 0.900 (36/40) for the damping, 0.875 (35/40) for the frequency.
+    mode and a 35 Hz mode), 5 % noise. Measured: 0.875 (35/40) for the damping, 0.900 (36/40) for the frequency.
     The bounds are what a binomial(40, 0.9) allows at about 3 sigma.
     """
     hits_z, hits_f, n = 0, 0, 0

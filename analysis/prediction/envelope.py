@@ -44,23 +44,25 @@ _GRID = np.linspace(0.0, 6.0, 1201)
 _trapezoid = getattr(np, "trapezoid", None) or np.trapz
 
 
-def _nll(params: np.ndarray, a: np.ndarray) -> float:
+def _nll(params: np.ndarray, m_log: float, m2: float, m4: float) -> float:
+    """Mean negative log-likelihood from the sufficient statistics mean(log A), mean(A^2), mean(A^4)."""
     alpha, log_beta = params
     beta = math.exp(log_beta)
     g = _GRID
     logp_grid = np.log(np.maximum(g, 1e-300)) + alpha * g ** 2 - beta * g ** 4
     top = logp_grid.max()
     z = _trapezoid(np.exp(logp_grid - top), g)
-    logp = np.log(np.maximum(a, 1e-300)) + alpha * a ** 2 - beta * a ** 4
-    return float(-(np.mean(logp) - top - math.log(z)))
+    return float(-(m_log + alpha * m2 - beta * m4 - top - math.log(z)))
 
 
 def fit_envelope_pdf(amplitude: np.ndarray) -> tuple[float, float]:
     """Maximum-likelihood ``(alpha, beta)`` of ``P(A) ~ A exp(alpha A^2 - beta A^4)`` for A scaled to unit rms."""
     a = np.asarray(amplitude, dtype=float)
     a = a / math.sqrt(float(np.mean(a ** 2)))
-    a = np.clip(a, 0.0, _GRID[-1])
-    res = optimize.minimize(_nll, np.array([-1.0, math.log(0.01)]), args=(a,), method="Nelder-Mead",
+    a = np.clip(a, 1e-12, _GRID[-1])
+    a2 = a * a
+    stats = (float(np.mean(np.log(a))), float(np.mean(a2)), float(np.mean(a2 * a2)))
+    res = optimize.minimize(_nll, np.array([-1.0, math.log(0.01)]), args=stats, method="Nelder-Mead",
                             options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 400})
     return float(res.x[0]), float(math.exp(res.x[1]))
 
@@ -114,7 +116,8 @@ def onset_from_envelopes(dwells: Sequence):
                                  f"no LCO envelope in the dwells ({verdicts}): the onset is above them")
     if lower is None:
         return FlutterPrediction("noiray_envelope", None, None, None, used,
-                                 f"an LCO envelope at the first tested dwell ({verdicts}): the onset is below them")
+                                 f"no dwell below the first LCO envelope ({first_lco.speed_mps:g} m/s) is significantly "
+                                 f"a resonance ({verdicts}): the onset is below {first_lco.speed_mps:g} m/s")
     mid = 0.5 * (lower + first_lco.speed_mps)
     return FlutterPrediction("noiray_envelope", mid, (lower, float(first_lco.speed_mps)), lower, used,
                              f"onset between the last resonance and the first LCO envelope ({verdicts}); "

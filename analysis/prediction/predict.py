@@ -32,7 +32,7 @@ import numpy as np
 from analysis.prediction.extrapolate import ZeroCrossing, zero_crossing_speed
 from analysis.prediction.identify import DwellIdentification
 from analysis.prediction.margins import zw_margin_of_modes
-from analysis.prediction.tracking import ModeTrack, coalescing_partner, critical_track, track_modes
+from analysis.prediction.tracking import ModeTrack, coalescing_partner, critical_track, fill_track, track_modes
 
 __all__ = ["FlutterPrediction", "AnglePrediction", "predict_flutter", "predict_angle", "METHODS", "Z_ONE_SIDED_90"]
 
@@ -257,6 +257,8 @@ def _predict(dwells: Sequence[DwellIdentification], below_mps: float | None, ban
     tracks = track_modes(sub) if sub else []
     crit = critical_track(tracks, band_hz) if sub else None
     partner = coalescing_partner(tracks, crit) if crit is not None else None
+    if partner is not None:
+        partner = fill_track(partner, sub, exclude=crit)
     makers: dict[str, Callable[[], FlutterPrediction]] = {
         "damping_extrapolation": lambda: _damping_extrapolation(crit, rho),
         "zimmerman_weissenburger": lambda: _zw(crit, partner, rho),

@@ -8,7 +8,8 @@ starts a new track. The *critical* track is, of those seen at two dwells or more
 ``band_hz`` (above first bending, holding the mode that goes unstable), the one with the lowest damping at its
 last dwell, among those seen at half as many dwells as the most seen one or more. A second mode of one dwell within
 ``split_tol`` of a mode already assigned there is a split of it (the diagram's two poles for one mode) and is
-dropped, so it cannot start a track of its own. Its *partner* for the flutter margin is the track whose frequency gap to it shrinks fastest with
+dropped, so it cannot start a track of its own. Tracks that never share a dwell and continue one another (a mode
+lost at some dwells and found again) are joined. Its *partner* for the flutter margin is the track whose frequency gap to it shrinks fastest with
 dynamic pressure (bending-torsion coalescence), else the nearest in frequency.
 """
 
@@ -24,7 +25,7 @@ from scipy.optimize import linear_sum_assignment
 from analysis.prediction.identify import DwellIdentification, IdentifiedMode
 from analysis.prediction.ssi import mac
 
-__all__ = ["ModeTrack", "track_modes", "critical_track", "coalescing_partner"]
+__all__ = ["ModeTrack", "track_modes", "critical_track", "coalescing_partner", "fill_track"]
 
 
 @dataclass(frozen=True)
@@ -91,11 +92,37 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
                 row[i] = m
                 tracks.append(row)
                 last.append(m)
+    tracks = _merge_continuations(tracks, freq_tol, mac_min)
     speeds = np.array([d.speed_mps for d in ds])
     q = np.array([d.dynamic_pressure_pa for d in ds])
     out = [ModeTrack(speeds, q, tuple(t)) for t in tracks]
     out.sort(key=lambda t: t.mean_frequency_hz)
     return out
+
+
+def _merge_continuations(tracks: list[list[IdentifiedMode | None]], freq_tol: float, mac_min: float
+                         ) -> list[list[IdentifiedMode | None]]:
+    """Join tracks that never share a dwell when one continues the other (its first mode within ``freq_tol`` and
+    above ``mac_min`` of the other's last), closest pair first: one mode lost and found again at a later dwell."""
+    tracks = [list(t) for t in tracks]
+    while True:
+        best = None
+        for a, ta in enumerate(tracks):
+            ia = [i for i, m in enumerate(ta) if m is not None]
+            for b, tb in enumerate(tracks):
+                ib = [i for i, m in enumerate(tb) if m is not None]
+                if a == b or not ia or not ib or ia[-1] >= ib[0]:
+                    continue
+                m0, m1 = ta[ia[-1]], tb[ib[0]]
+                df = abs(m1.frequency_hz - m0.frequency_hz) / m0.frequency_hz
+                mc = float(mac(m0.shape[:, None], m1.shape[:, None])[0, 0]) if m0.shape.size == m1.shape.size else 0.0
+                if df < freq_tol and mc > mac_min and (best is None or df < best[0]):
+                    best = (df, a, b)
+        if best is None:
+            return tracks
+        _, a, b = best
+        tracks[a] = [x if x is not None else y for x, y in zip(tracks[a], tracks[b])]
+        del tracks[b]
 
 
 def critical_track(tracks: Sequence[ModeTrack], band_hz: tuple[float, float] = (15.0, 40.0)) -> ModeTrack | None:
@@ -133,3 +160,28 @@ def coalescing_partner(tracks: Sequence[ModeTrack], critical: ModeTrack) -> Mode
         if gap[-1] < nearest_gap:
             nearest, nearest_gap = t, float(gap[-1])
     return best if best is not None else nearest
+
+
+def fill_track(track: ModeTrack, dwells: Sequence[DwellIdentification], exclude: ModeTrack | None = None,
+               rel_tol: float = 0.2) -> ModeTrack:
+    """The track with its gaps filled: at a dwell where it has no mode, the mode within ``rel_tol`` of its
+    frequency trend (a line in q through the modes it has) seen at the most orders of the diagram, other than
+    ``exclude``'s mode there. A heavily damped mode (first bending, zeta 0.2-0.4) is often identified at a dwell
+    as a pole the tracking could not join; this takes the best-supported candidate near where it should be."""
+    ds = sorted(dwells, key=lambda d: d.speed_mps)
+    f = track.values("frequency_hz")
+    ok = np.isfinite(f)
+    if ok.sum() == 0 or len(ds) != len(track.modes):
+        return track
+    q = track.dynamic_pressure_pa
+    coef = np.polyfit(q[ok], f[ok], 1) if ok.sum() >= 2 and np.ptp(q[ok]) > 0 else np.array([0.0, float(f[ok][0])])
+    modes = list(track.modes)
+    for i, d in enumerate(ds):
+        if modes[i] is not None:
+            continue
+        f_trend = float(np.polyval(coef, q[i]))
+        taken = None if exclude is None else exclude.modes[i]
+        cand = [m for m in d.modes if m is not taken and abs(m.frequency_hz - f_trend) < rel_tol * f_trend]
+        if cand:
+            modes[i] = max(cand, key=lambda m: (m.n_orders_stable, -abs(m.frequency_hz - f_trend)))
+    return ModeTrack(track.speeds_mps, track.dynamic_pressure_pa, tuple(modes))
