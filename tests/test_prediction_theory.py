@@ -44,3 +44,19 @@ def test_identified_modes_are_set_beside_the_nearest_branch_at_the_same_speed(tm
     assert m["model_branch"] == 2 and m["model_frequency_hz"] == pytest.approx(27.2)
     assert m["model_damping_ratio"] == pytest.approx(0.062)
     assert m["damping_error_over_sd"] == pytest.approx((0.055 - 0.062) / 0.005)
+
+
+def test_tunnel_sim_theory_root_sweeps_are_the_models_roots_and_read_by_the_analysis(tmp_path):
+    """``tunnel-sim theory --sweep rom`` writes per angle the roots the analysis sets identified modes beside."""
+    from tunnel_sim.aeroelastic import root_sweep
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
+
+    setup = build_setup()
+    data = theory_dataset(setup, [0.0], [30.0, 36.0], "rom", "rom", duration_s=2.5, sweep_model="rom")
+    (tmp_path / "theory.json").write_text(json.dumps(data))
+    th = load_theory(tmp_path)
+    truth = root_sweep(setup.model("rom"), np.array([30.0, 36.0]))
+    f, z = th.modes_at(0.0, 36.0)
+    assert f == pytest.approx(truth.frequency_hz[1]) and z == pytest.approx(truth.damping_ratio[1])
+    assert th.flutter_speed_at(0.0) is not None  # the flutter records still read

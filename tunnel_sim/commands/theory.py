@@ -18,6 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=6.0, help="simulated time per LCO run, s (default 6)")
     p.add_argument("--flutter-model", choices=("full", "rom"), default="full", help="aerodynamics of the flutter boundary (default full)")
     add_point_argument(p)
+    p.add_argument("--sweep", choices=("full", "rom"), default=None, dest="sweep_model",
+                   help="also the structural roots over --speeds per angle with this aerodynamics (root_sweeps: the "
+                        "V-g and V-f curves 'analysis report' sets the identified modes beside)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=run)
 
@@ -36,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
             setup.mode_values_at(point)
         except ValueError as exc:
             raise SystemExit(f"tunnel-sim: --point: {exc}") from None
-    total = 2 * len(alphas) + len(alphas) * len(speeds)
+    total = 2 * len(alphas) + len(alphas) * len(speeds) + (len(alphas) if args.sweep_model else 0)
     with tqdm(total=total, desc="theory", unit="case", file=sys.stderr) as bar:
 
         def tick(label: str) -> None:
@@ -44,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
 
         data = theory_dataset(setup, alphas, speeds, args.flutter_model, args.model, args.inplane, args.duration, tick,
-                              point_m=point, point_label=label)
+                              point_m=point, point_label=label, sweep_model=args.sweep_model)
     paths = write_theory_outputs(data, args.out)
     print(f"{'in-plane':>9} {'alpha':>6} {'U_f m/s':>9} {'f_f Hz':>8} {'tip/h':>7}")
     for r in data["flutter"]:

@@ -280,8 +280,14 @@ def theory_dataset(
     progress: Callable[[str], None] | None = None,
     point_m: Sequence[float] | None = None,
     point_label: str = "tip",
+    sweep_model: str | None = None,
 ) -> dict:
     """The theory data set: flutter for both in-plane conditions at every angle, LCO on the grid.
+
+    With ``sweep_model`` (``"rom"`` or ``"full"``) also ``"root_sweeps"``: per angle the structural roots
+    tracked over ``speeds_mps`` (:func:`tunnel_sim.aeroelastic.model.roots.root_sweep`), the V-g and V-f curves
+    the analysis sets identified modes beside (``{"alpha_deg", "model", "inplane_bc", "modal_damping",
+    "sweep": {"speeds_mps", "frequency_hz", "damping_ratio", "damping_per_s"}}``).
 
     The LCO is taken at the tip and at ``point_m`` ((x, y), m; default the tip), named ``point_label``
     (e.g. ``"accelerometer"``: the campaign asks for the recording's accelerometer position).
@@ -299,7 +305,23 @@ def theory_dataset(
     lco = lco_map(setup, alphas_deg, speeds_mps, aero_model=lco_model, inplane_bc=inplane_bc,
                   duration_s=duration_s, progress=progress, point_m=point_m)
     point = setup.tip_point_m if point_m is None else point_m
-    return {
+    sweeps = []
+    if sweep_model is not None:
+        from tunnel_sim.aeroelastic.model.roots import root_sweep
+
+        model = setup.model(sweep_model, inplane_bc)
+        for alpha in alphas_deg:
+            sw = root_sweep(model, np.asarray(speeds_mps, dtype=float), np.radians(alpha))
+            sweeps.append({"alpha_deg": float(alpha), "model": sweep_model,
+                           "inplane_bc": inplane_bc or setup.cfg.structure.inplane_bc,
+                           "modal_damping": float(setup.cfg.structure.modal_damping),
+                           "sweep": {"speeds_mps": [float(u) for u in sw.speeds_mps],
+                                     "frequency_hz": sw.frequency_hz.tolist(),
+                                     "damping_ratio": sw.damping_ratio.tolist(),
+                                     "damping_per_s": sw.lam.real.tolist()}})
+            if progress is not None:
+                progress(f"root sweep alpha {alpha:g}")
+    out = {
         "flutter": [r.to_dict() for r in flutter],
         "lco": [r.to_dict() for r in lco],
         "frequencies_hz": [float(f) for f in setup.structure.frequencies_hz],
@@ -310,3 +332,6 @@ def theory_dataset(
         "lco_model": lco_model,
         "config_toml": dump_toml(setup.cfg),
     }
+    if sweep_model is not None:
+        out["root_sweeps"] = sweeps
+    return out
