@@ -53,8 +53,10 @@ def test_tunnel_sim_theory_root_sweeps_are_the_models_roots_and_read_by_the_anal
     from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
 
     setup = build_setup()
+    from daq.wire import strict_json
+
     data = theory_dataset(setup, [0.0], [30.0, 36.0], "rom", "rom", duration_s=2.5, sweep_model="rom")
-    (tmp_path / "theory.json").write_text(json.dumps(data))
+    (tmp_path / "theory.json").write_text(strict_json.dumps(data))  # as tunnel-sim theory writes it
     th = load_theory(tmp_path)
     truth = root_sweep(setup.model("rom"), np.array([30.0, 36.0]))
     f, z = th.modes_at(0.0, 36.0)
