@@ -21,6 +21,7 @@ report.pipeline                 the sweep analysis: dwells -> responses -> onset
 report.theory                   the theory data set to overlay (tunnel-sim theory output)
 report.plots, report.document   the paper's figures (PNG) and the Markdown report
 data                            open_recording -> RecordingFile; every sample as a table, pandas, xarray, a file
+prediction                      modes identified per dwell (SSI-cov), flutter predicted from subcritical dwells
 cli                             ``analysis calibrate | lco | flutter | report | export`` (thin shell)
 ==============================  ==========================================================================
 
@@ -47,6 +48,9 @@ if _TYPE_CHECKING:
     from analysis.report.document import write_report
     from analysis.data.samples import SampleTable, sample_table
     from analysis.data.export import export_table
+    from analysis.prediction.identify import IdentifiedMode, DwellIdentification, identify_dwell
+    from analysis.prediction.predict import FlutterPrediction, predict_flutter
+    from analysis.prediction.recording import predict_from_recording
 
 _PUBLIC_MODULE_OF = {
     "open_recording": "data.opened",
@@ -75,6 +79,12 @@ _PUBLIC_MODULE_OF = {
     "SampleTable": "data.samples",
     "sample_table": "data.samples",
     "export_table": "data.export",
+    "IdentifiedMode": "prediction.identify",
+    "DwellIdentification": "prediction.identify",
+    "identify_dwell": "prediction.identify",
+    "FlutterPrediction": "prediction.predict",
+    "predict_flutter": "prediction.predict",
+    "predict_from_recording": "prediction.recording",
 }
 
 __all__ = [
@@ -98,6 +108,12 @@ __all__ = [
     "AngleResult",
     "analyse_dwells",
     "analyse_flutter",
+    "IdentifiedMode",
+    "DwellIdentification",
+    "identify_dwell",
+    "FlutterPrediction",
+    "predict_flutter",
+    "predict_from_recording",
     "TheoryData",
     "load_theory",
     "write_report",
