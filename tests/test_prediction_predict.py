@@ -73,24 +73,39 @@ def _trend_dwells(rng, speeds, u_f, zeta0=0.06, sd=0.004):
     return out
 
 
-def test_damping_extrapolation_interval_covers_a_known_trend_about_90_percent_of_the_time():
+def test_the_fits_interval_covers_a_known_trend_about_90_percent_of_the_time():
     """200 synthetic angles: damping linear in q reaching zero at 44 m/s, sd 0.004 per dwell, dwells 26..38 m/s.
 
-    Measured: the 90 % interval covers U_f in 0.90 of them, the one-sided 90 % bound is below U_f in 0.95."""
+    The weighted quadratic in q alone (:func:`zero_crossing_speed`): measured, its 90 % interval covers U_f in 0.875
+    of them, its one-sided 90 % bound is below U_f in 0.925. The ``damping_extrapolation`` method takes the union
+    with the line's (model-form error): measured 0.985 and 0.985, wider, never narrower."""
+    from analysis.prediction.extrapolate import zero_crossing_speed
+
     rng = np.random.default_rng(7)
     u_f = 44.0
-    cover = below = n = 0
-    for _ in range(200):
-        p = predict_flutter(_trend_dwells(rng, np.arange(26.0, 39.0, 2.0), u_f), methods=["damping_extrapolation"])[0]
-        n += 1
-        if p.interval_90_mps is not None:
-            cover += p.interval_90_mps[0] <= u_f <= p.interval_90_mps[1]
-        elif p.lower_bound_90_mps is not None:
-            cover += p.lower_bound_90_mps <= u_f  # unbounded above: covers when the bound is below
-        below += p.lower_bound_90_mps is not None and p.lower_bound_90_mps <= u_f
-    print(f"coverage {cover / n:.3f}, lower bound below U_f {below / n:.3f}")
+    n = 200
+    cover = below = cover_m = below_m = 0
+    for _ in range(n):
+        dwells = _trend_dwells(rng, np.arange(26.0, 39.0, 2.0), u_f)
+        q = np.array([d.dynamic_pressure_pa for d in dwells])
+        z = np.array([d.modes[1].damping_ratio for d in dwells])
+        zc = zero_crossing_speed(q, z, np.full(q.size, 0.004), RHO, degree=2)
+        p = predict_flutter(dwells, methods=["damping_extrapolation"])[0]
+        for iv, lb, is_method in ((zc.interval_90_mps, zc.lower_bound_90_mps, False),
+                                  (p.interval_90_mps, p.lower_bound_90_mps, True)):
+            ok = (iv[0] <= u_f <= iv[1]) if iv is not None else (lb is not None and lb <= u_f)
+            low = lb is not None and lb <= u_f
+            if is_method:
+                cover_m += ok
+                below_m += low
+            else:
+                cover += ok
+                below += low
+    print(f"quadratic: coverage {cover / n:.3f}, lower bound below U_f {below / n:.3f}; "
+          f"method (union): {cover_m / n:.3f}, {below_m / n:.3f}")
     assert 0.82 <= cover / n <= 0.97
     assert 0.82 <= below / n <= 0.97
+    assert cover_m >= cover and below_m >= below
 
 
 def test_below_under_every_dwell_and_too_few_dwells_say_not_enough_dwells_naming_them():
@@ -128,7 +143,7 @@ def test_zw_interval_coverage_on_the_models_roots_with_identification_noise(setu
     """200 synthetic angles: the model's roots (ROM, 0 deg) at 30..38 m/s perturbed by Gaussian noise of the sizes
     identified on a ROM recording (mode 1: f sd 0.4 Hz, zeta sd 0.04; mode 2: f sd 0.2 Hz, zeta sd 0.006), each
     dwell carrying those sds. Measured: the 90 % interval (or, when unbounded above, the lower bound) covers U_f in
-    0.91 of them, the 90 % lower bound is below U_f in 0.93; 70 % of them see a crossing at all."""
+    0.935 of them, the 90 % lower bound is below U_f in 0.96; 72 % of them see a crossing at all."""
     from tunnel_sim.aeroelastic import root_sweep
     from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 

@@ -5,7 +5,9 @@ Methods (:func:`predict_flutter`), each fitted in dynamic pressure with the iden
 its interval propagated from the fit (:mod:`analysis.prediction.extrapolate`):
 
 - ``damping_extrapolation`` (the baseline): the critical mode's damping ratio, a straight line in q through
-  3 dwells, a quadratic through 4 or more.
+  3 dwells, a quadratic through 4 or more; with 4 or more, its interval and lower bound are the union of the
+  quadratic's and the line's (the damping first rises, then falls: the quadratic's own covariance knows nothing
+  of that model-form error, and alone its interval missed U_f on 4 of 5 ROM recordings).
 - ``zimmerman_weissenburger``: the flutter margin F of the critical mode and the mode it coalesces with
   (:mod:`analysis.prediction.margins`), normalised by its value at the first dwell, a quadratic in q.
 - ``arma_jury``: the Jury stability parameter of the dwell's AR model (:mod:`analysis.prediction.arma`),
@@ -114,7 +116,7 @@ def _not_enough(method: str, used: Sequence[float], need: int, why: str = "") ->
 
 
 def _fit_measure(method: str, speeds: np.ndarray, q: np.ndarray, y: np.ndarray, sd: np.ndarray, rho: float,
-                 min_points: int, note: str, normalise: bool = False) -> FlutterPrediction:
+                 min_points: int, note: str, normalise: bool = False, both_forms: bool = False) -> FlutterPrediction:
     ok = np.isfinite(y) & np.isfinite(sd) & (sd > 0.0)
     speeds, q, y, sd = speeds[ok], q[ok], y[ok], sd[ok]
     if speeds.size < min_points:
@@ -126,7 +128,26 @@ def _fit_measure(method: str, speeds: np.ndarray, q: np.ndarray, y: np.ndarray, 
         y, sd = y / ref, sd / ref
     degree = 1 if speeds.size < 4 else 2
     zc = zero_crossing_speed(q, y, sd, rho, degree=degree)
-    return _from_crossing(method, zc, speeds, y, sd, note + (f"; degree {degree} in q" if note else f"degree {degree} in q"))
+    out = _from_crossing(method, zc, speeds, y, sd, note + (f"; degree {degree} in q" if note else f"degree {degree} in q"))
+    if not both_forms or degree == 1:
+        return out
+    line = _from_crossing(method, zero_crossing_speed(q, y, sd, rho, degree=1), speeds, y, sd, "")
+    interval = None
+    if out.interval_90_mps is not None and line.interval_90_mps is not None:
+        interval = (min(out.interval_90_mps[0], line.interval_90_mps[0]),
+                    max(out.interval_90_mps[1], line.interval_90_mps[1]))
+    lower = None
+    if out.lower_bound_90_mps is not None and line.lower_bound_90_mps is not None:
+        lower = min(out.lower_bound_90_mps, line.lower_bound_90_mps)
+    return FlutterPrediction(method, out.flutter_speed_mps, interval, lower, out.dwells_used,
+                             out.note + "; interval and lower bound: the union over the quadratic and the line in q "
+                             f"(the line alone: {_fmt_speed(line.flutter_speed_mps)}, lower bound "
+                             f"{_fmt_speed(line.lower_bound_90_mps)}), the data cannot tell which form holds to the "
+                             "crossing")
+
+
+def _fmt_speed(u: float | None) -> str:
+    return "none" if u is None else f"{u:.1f} m/s"
 
 
 def _damping_extrapolation(crit: ModeTrack | None, rho: float) -> FlutterPrediction:
@@ -134,7 +155,7 @@ def _damping_extrapolation(crit: ModeTrack | None, rho: float) -> FlutterPredict
         return _not_enough("damping_extrapolation", [], 3, "no critical mode tracked in the dwells")
     return _fit_measure("damping_extrapolation", crit.speeds_mps, crit.dynamic_pressure_pa,
                         crit.values("damping_ratio"), crit.values("damping_ratio_sd"), rho, 3,
-                        f"critical mode near {crit.mean_frequency_hz:.1f} Hz")
+                        f"critical mode near {crit.mean_frequency_hz:.1f} Hz", both_forms=True)
 
 
 def _zw(crit: ModeTrack | None, partner: ModeTrack | None, rho: float) -> FlutterPrediction:
