@@ -3,7 +3,8 @@ it coalesces with.
 
 One concept. The dwells are taken in speed order; each dwell's modes are assigned to the tracks (the modes seen
 so far) by the Hungarian algorithm on the cost ``|df| / f + (1 - MAC) / 2`` against each track's latest mode,
-an assignment allowed only within ``freq_tol`` in frequency and above ``mac_min`` in MAC; a mode left over
+an assignment allowed only within ``freq_tol`` in frequency plus three combined frequency sds (the gate of a
+tracker: a heavily damped mode scatters more) and above ``mac_min`` in MAC; a mode left over
 starts a new track. The *critical* track is, of those seen at two dwells or more with their mean frequency in
 ``band_hz`` (above first bending, holding the mode that goes unstable), the one with the lowest damping at its
 last dwell, among those seen at half as many dwells as the most seen one or more. A second mode of one dwell within
@@ -75,7 +76,7 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
                 for b, t in enumerate(last):
                     df = abs(m.frequency_hz - t.frequency_hz) / t.frequency_hz
                     mc = float(mac(m.shape[:, None], t.shape[:, None])[0, 0]) if m.shape.size == t.shape.size else 0.0
-                    if df < freq_tol and mc > mac_min:
+                    if _within_gate(m, t, freq_tol) and mc > mac_min:
                         cost[a, b] = df + 0.5 * (1.0 - mc)
             rows, cols = linear_sum_assignment(cost)
             assigned = {int(r): int(c) for r, c in zip(rows, cols) if cost[r, c] < 1e6}
@@ -100,6 +101,13 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
     return out
 
 
+def _within_gate(a: IdentifiedMode, b: IdentifiedMode, freq_tol: float) -> bool:
+    """``a`` may be ``b`` one dwell on: frequencies within ``freq_tol`` of ``b``'s plus 3 combined sds (a heavily
+    damped mode's frequency scatters by more than a lightly damped one's)."""
+    sd = math.hypot(a.frequency_hz_sd, b.frequency_hz_sd) if math.isfinite(a.frequency_hz_sd + b.frequency_hz_sd) else 0.0
+    return abs(a.frequency_hz - b.frequency_hz) < freq_tol * b.frequency_hz + 3.0 * sd
+
+
 def _merge_continuations(tracks: list[list[IdentifiedMode | None]], freq_tol: float, mac_min: float
                          ) -> list[list[IdentifiedMode | None]]:
     """Join tracks that never share a dwell when one continues the other (its first mode within ``freq_tol`` and
@@ -116,7 +124,7 @@ def _merge_continuations(tracks: list[list[IdentifiedMode | None]], freq_tol: fl
                 m0, m1 = ta[ia[-1]], tb[ib[0]]
                 df = abs(m1.frequency_hz - m0.frequency_hz) / m0.frequency_hz
                 mc = float(mac(m0.shape[:, None], m1.shape[:, None])[0, 0]) if m0.shape.size == m1.shape.size else 0.0
-                if df < freq_tol and mc > mac_min and (best is None or df < best[0]):
+                if _within_gate(m1, m0, freq_tol) and mc > mac_min and (best is None or df < best[0]):
                     best = (df, a, b)
         if best is None:
             return tracks
@@ -141,17 +149,23 @@ def critical_track(tracks: Sequence[ModeTrack], band_hz: tuple[float, float] = (
 
 
 def coalescing_partner(tracks: Sequence[ModeTrack], critical: ModeTrack) -> ModeTrack | None:
-    """The track that coalesces with ``critical``: shrinking frequency gap with q, else the nearest (None: none)."""
+    """The track that coalesces with ``critical``: shrinking frequency gap with q, else the nearest (None: none).
+
+    Only tracks seen together with the critical one at half its dwells or more are candidates (a slope from two
+    dwells of a mode seen now and then says nothing), unless none is.
+    """
     fc = critical.values("frequency_hz")
+    need = max(2, math.ceil(0.5 * int(np.isfinite(fc).sum())))
+    common = {id(t): int((np.isfinite(fc) & np.isfinite(t.values("frequency_hz"))).sum()) for t in tracks}
+    if not any(common[id(t)] >= need for t in tracks if t is not critical):
+        need = 2
     best, best_slope = None, 0.0
     nearest, nearest_gap = None, math.inf
     for t in tracks:
-        if t is critical:
+        if t is critical or common[id(t)] < need:
             continue
         ft = t.values("frequency_hz")
         both = np.isfinite(fc) & np.isfinite(ft)
-        if both.sum() < 2:
-            continue
         gap = np.abs(fc[both] - ft[both]) / fc[both]
         q = t.dynamic_pressure_pa[both]
         slope = float(np.polyfit(q / q.max(), gap, 1)[0]) if np.ptp(q) > 0 else 0.0
