@@ -113,10 +113,15 @@ class DwellIdentification:
     envelope: object | None = None
 
     def to_json(self) -> dict:
-        """The ``"identified"`` entry of ``analysis predict-flutter --json``."""
+        """The ``"identified"`` entry of ``analysis predict-flutter --json`` (plus the ARMA/Jury parameter and the
+        envelope test's statistics, null when not computed)."""
+        env = self.envelope
         return {"speed_mps": self.speed_mps, "alpha_deg": self.alpha_deg,
                 "dynamic_pressure_pa": self.dynamic_pressure_pa, "duration_s": self.duration_s,
-                "modes": [m.to_json() for m in self.modes]}
+                "modes": [m.to_json() for m in self.modes],
+                "stability_parameter": self.stability_parameter, "stability_parameter_sd": self.stability_parameter_sd,
+                "envelope": None if env is None else {k: getattr(env, k) for k in (
+                    "alpha", "alpha_sd", "beta", "kurtosis", "frequency_hz", "classification")}}
 
 
 @dataclass(frozen=True)
