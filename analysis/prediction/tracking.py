@@ -4,7 +4,8 @@ it coalesces with.
 One concept. The dwells are taken in speed order; each dwell's modes are assigned to the tracks (the modes seen
 so far) by the Hungarian algorithm on the cost ``|df| / f + (1 - MAC) / 2`` against each track's latest mode,
 an assignment allowed only within ``freq_tol`` in frequency plus three combined frequency sds (the gate of a
-tracker: a heavily damped mode scatters more) and above ``mac_min`` in MAC; a mode left over
+tracker: a heavily damped mode scatters more) and above ``mac_min`` in MAC, and made only when cheaper than
+``birth_cost``, the cost of starting a new track (10 % in frequency, or a MAC of 0.8); a mode left over
 starts a new track. The *critical* track is, of those seen at two dwells or more with their mean frequency in
 ``band_hz`` (above first bending, holding the mode that goes unstable), the one with the lowest damping at its
 last dwell, among those seen at half as many dwells as the most seen one or more. A second mode of one dwell within
@@ -61,7 +62,7 @@ class ModeTrack:
 
 
 def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, mac_min: float = 0.5,
-                split_tol: float = 0.12) -> list[ModeTrack]:
+                split_tol: float = 0.12, birth_cost: float = 0.1) -> list[ModeTrack]:
     """Follow the modes across ``dwells`` (sorted here by speed); tracks sorted by mean frequency."""
     ds = sorted(dwells, key=lambda d: d.speed_mps)
     k = len(ds)
@@ -71,7 +72,10 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
         modes = list(d.modes)
         assigned: dict[int, int] = {}
         if tracks and modes:
-            cost = np.full((len(modes), len(tracks)), 1e6)
+            # a column per track, then one "new track" column per mode at the birth cost: a mode is joined to a
+            # track only when that is cheaper than starting one (else the solver forces every possible pair)
+            cost = np.full((len(modes), len(tracks) + len(modes)), 1e6)
+            cost[np.arange(len(modes)), len(tracks) + np.arange(len(modes))] = birth_cost
             for a, m in enumerate(modes):
                 for b, t in enumerate(last):
                     df = abs(m.frequency_hz - t.frequency_hz) / t.frequency_hz
@@ -79,7 +83,7 @@ def track_modes(dwells: Sequence[DwellIdentification], freq_tol: float = 0.15, m
                     if _within_gate(m, t, freq_tol) and mc > mac_min:
                         cost[a, b] = df + 0.5 * (1.0 - mc)
             rows, cols = linear_sum_assignment(cost)
-            assigned = {int(r): int(c) for r, c in zip(rows, cols) if cost[r, c] < 1e6}
+            assigned = {int(r): int(c) for r, c in zip(rows, cols) if c < len(tracks) and cost[r, c] < 1e6}
         taken = {b: modes[a] for a, b in assigned.items()}
         for a, m in enumerate(modes):
             if a in assigned:
