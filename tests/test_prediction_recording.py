@@ -10,7 +10,7 @@ import pytest
 from analysis.calibration.factors import Calibration
 from analysis.inputs.recording import Signal
 from analysis.prediction.recording import identify_recording, prediction_document
-from tests.support.synthetic import DwellSpec, synthetic_sweep
+from support.synthetic import DwellSpec, synthetic_sweep
 
 CAL = Calibration(1.0, 0.0, 0.3, 1.0 / 40.0, 0.0, 0.0, 0.00239)
 
