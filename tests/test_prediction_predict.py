@@ -172,3 +172,14 @@ def test_zw_interval_coverage_on_the_models_roots_with_identification_noise(setu
     print(f"ZW coverage {cover / n:.3f}, lower bound below U_f {below / n:.3f}, crossing found {crossed / n:.2f}")
     assert 0.82 <= cover / n <= 0.98
     assert 0.82 <= below / n <= 0.98
+
+
+def test_an_unstable_looking_dwell_below_stable_ones_is_an_outlier_not_the_onset():
+    dwells = []
+    for u in np.arange(26.0, 40.0, 2.0):
+        z = -0.10 if u == 28.0 else 0.05 * (1 - (u / 44.0) ** 2)
+        dwells.append(_dwell(u, [_mode(10.0 + 0.1 * u, 0.3, 0.3, 0.05, (1.0, 1.0)),
+                                 _mode(30.0 - 0.15 * u, z, 0.2, 0.03 if u == 28.0 else 0.004, (1.0, -1.0))]))
+    (de,) = predict_flutter(dwells, methods=["damping_extrapolation"])
+    assert "past the onset" not in de.note and "kept although unstable-looking" in de.note and "28 m/s" in de.note
+    assert 28.0 in de.dwells_used

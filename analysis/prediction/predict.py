@@ -16,8 +16,9 @@ its interval propagated from the fit (:mod:`analysis.prediction.extrapolate`):
   dwell whose envelope is a forced resonance and the first that is an LCO; without an LCO, the lower bound is the
   highest dwell that is significantly a resonance.
 
-Dwells past the onset (the critical mode's damping below zero by more than 1.28 sd, or an LCO envelope) are not
-fitted by the subcritical methods, and are named in the note. A method without enough dwells says so and names
+Dwells past the onset (the critical mode's damping below zero by more than 1.28 sd, or an LCO envelope, at that
+dwell and every faster one) are not fitted by the subcritical methods, and are named in the note; such a dwell
+below a stable one is an outlier of the identification, kept (weighted by its sd) and named. A method without enough dwells says so and names
 the dwells it had; with no crossing it gives ``flutter_speed_mps = None`` and still its lower bound (the 10 %
 quantile of the drawn crossings, or, when fewer than 10 % of them cross, the highest dwell flown whose margin is
 positive by 1.28 sd: demonstrated stability, not an extrapolation).
@@ -272,9 +273,21 @@ def _predict(dwells: Sequence[DwellIdentification], below_mps: float | None, ban
                 for m in methods], None, None
     rho = _density(ds)
     crit_all = critical_track(track_modes(ds), band_hz)
-    past = [d for d in ds if _past_onset(d, crit_all)]
-    sub = [d for d in ds if d not in past]
-    note_past = f"dwells past the onset left out: {_speeds(past)}" if past else ""
+    flagged = [_past_onset(d, crit_all) for d in ds]
+    # past the onset: the flagged dwells from which every faster one is flagged too; a flagged dwell below a
+    # stable one is an outlier of the identification (kept, weighted by its sd), not the onset
+    k = len(ds)
+    while k > 0 and flagged[k - 1]:
+        k -= 1
+    past = ds[k:]
+    sub = ds[:k]
+    outliers = [d for d, f in zip(sub, flagged) if f]
+    notes = []
+    if past:
+        notes.append(f"dwells past the onset left out: {_speeds(past)}")
+    if outliers:
+        notes.append(f"kept although unstable-looking (faster dwells are stable): {_speeds(outliers)}")
+    note_past = "; ".join(notes)
     tracks = track_modes(sub) if sub else []
     crit = critical_track(tracks, band_hz) if sub else None
     partner = coalescing_partner(tracks, crit) if crit is not None else None
