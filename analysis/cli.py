@@ -9,6 +9,9 @@ Commands (JSON keys fixed; scripts read them)::
             "skipped_dwells": [{"speed_mps", "alpha_deg", "start_s", "end_s", "status", "lost_spans_s"}, ...]}
     analysis flutter FILE... --calibration CAL.json [--json]
         -> {"angles": [{"alpha_deg", "onset_speed_mps", "onset_frequency_hz", "subcritical_estimate_mps", ...}]}
+        (subcritical_estimate_mps: the Zimmerman-Weissenburger prediction of predict-flutter, with its
+        interval and lower bound beside it, "predictions" and "identified" as predict-flutter gives them; the old
+        line through the damping as "damping_line_estimate_mps")
     analysis export FILE [--calibration CAL.json] --format csv|parquet|netcdf --out PATH
         (every sample of every channel with time, run, dwell, speed and angle columns; units in the CSV's
         ``#`` header lines, in Parquet's field metadata, in netCDF's attributes)
