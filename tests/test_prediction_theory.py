@@ -27,7 +27,10 @@ def test_root_sweep_is_read_and_interpolated_at_the_dwell_speed(tmp_path):
     th = load_theory(tmp_path)
     assert th.sweep_at(0.0) is not None and th.sweep_at(2.0) is None
     f, z = th.modes_at(0.0, 31.0)
-    assert f == pytest.approx([9.85, 27.45]) and z == pytest.approx([0.28, 0.0615])
+    assert z == pytest.approx([0.28, 0.0615])
+    # the undamped natural frequency |lambda| / 2 pi (the sweep's is the damped one), like the identification's
+    fn30, fn32 = 9.7 / np.sqrt(1 - 0.27 ** 2), 10.0 / np.sqrt(1 - 0.29 ** 2)
+    assert f[0] == pytest.approx(0.5 * (fn30 + fn32))
     assert th.modes_at(0.0, 40.0) is None  # outside the sweep: no number made up
     assert th.flutter_speed_at(0.0) == pytest.approx(44.1)
 
@@ -41,7 +44,7 @@ def test_identified_modes_are_set_beside_the_nearest_branch_at_the_same_speed(tm
     angle = AngleResult(0.0, None, None, (), (), predict_angle(dwells))
     (row,) = identification_theory_rows([angle], th)
     (m,) = row["dwells"][0]["modes"]
-    assert m["model_branch"] == 2 and m["model_frequency_hz"] == pytest.approx(27.2)
+    assert m["model_branch"] == 2 and m["model_frequency_hz"] == pytest.approx(27.2 / np.sqrt(1 - 0.062 ** 2))
     assert m["model_damping_ratio"] == pytest.approx(0.062)
     assert m["damping_error_over_sd"] == pytest.approx((0.055 - 0.062) / 0.005)
 
@@ -60,5 +63,5 @@ def test_tunnel_sim_theory_root_sweeps_are_the_models_roots_and_read_by_the_anal
     th = load_theory(tmp_path)
     truth = root_sweep(setup.model("rom"), np.array([30.0, 36.0]))
     f, z = th.modes_at(0.0, 36.0)
-    assert f == pytest.approx(truth.frequency_hz[1]) and z == pytest.approx(truth.damping_ratio[1])
+    assert f == pytest.approx(np.abs(truth.lam[1]) / (2 * np.pi)) and z == pytest.approx(truth.damping_ratio[1])
     assert th.flutter_speed_at(0.0) is not None  # the flutter records still read

@@ -150,7 +150,8 @@ def identification_theory_rows(angles: Sequence[AngleResult], theory: TheoryData
     """Per angle and dwell, each identified mode beside the model's nearest branch at the same speed and angle.
 
     Keys per mode: ``frequency_hz``, ``frequency_hz_sd``, ``damping_ratio``, ``damping_ratio_sd``, and, when the
-    theory holds a root sweep covering the speed, ``model_branch`` (1-based), ``model_frequency_hz``,
+    theory holds a root sweep covering the speed, ``model_branch`` (1-based), ``model_frequency_hz`` (the undamped
+    natural frequency |lambda| / 2 pi, like the identified one),
     ``model_damping_ratio`` and ``damping_error_over_sd`` (identified minus model, in sds); else those are null.
     """
     out = []
@@ -293,7 +294,7 @@ def write_report(
             ident = [(d.speed_mps, m.frequency_hz, m.frequency_hz_sd, m.damping_ratio, m.damping_ratio_sd)
                      for d in a.prediction.dwells for m in d.modes]
             sw = theory.sweep_at(a.alpha_deg)
-            model = None if sw is None else (sw.speeds_mps, sw.frequency_hz, sw.damping_ratio)
+            model = None if sw is None else (sw.speeds_mps, sw.natural_frequency_hz, sw.damping_ratio)
             save(plots.plot_vg_vf(a.alpha_deg, ident, model), f"vg_vf_alpha{a.alpha_deg:g}.png",
                  f"Identified modes (90 % error bars) beside the model's V-g and V-f curves at alpha = "
                  f"{a.alpha_deg:g} deg" + ("" if sw is not None else " (no root sweep in the theory: add "

@@ -377,6 +377,7 @@ def plot_vg_vf(alpha_deg: float, identified: Sequence[tuple[float, float, float,
     alpha_deg : float
     identified : sequence of (speed_mps, frequency_hz, frequency_hz_sd, damping_ratio, damping_ratio_sd)
     model : (speeds_mps (m,), frequency_hz (m, n), damping_ratio (m, n)), optional
+        The frequency the undamped natural one |lambda| / 2 pi, like the identification's.
     """
     from matplotlib.figure import Figure as _Figure
 
@@ -397,7 +398,7 @@ def plot_vg_vf(alpha_deg: float, identified: Sequence[tuple[float, float, float,
     ax_g.axhline(0.0, color="k", lw=0.8)
     ax_g.set_ylabel("damping ratio")
     ax_g.set_ylim(-0.1, 0.6)
-    ax_f.set_ylabel("frequency (Hz)")
+    ax_f.set_ylabel("natural frequency |lambda| / 2 pi (Hz)")
     ax_f.set_ylim(0.0, max_frequency_hz)
     ax_f.set_xlabel("flow speed U (m/s)")
     ax_g.set_title(f"V-g and V-f at alpha = {alpha_deg:g} deg: identified modes and the model")

@@ -96,7 +96,7 @@ class RootSweepCurve:
     speeds_mps : ndarray, shape (m,)
         Increasing.
     frequency_hz, damping_ratio : ndarray, shape (m, n)
-        Per speed and branch (branch: in-vacuo mode order).
+        Per speed and branch (branch: in-vacuo mode order); the frequency is the damped one, Im(lambda) / 2 pi.
     modal_damping : float or None
         The structural modal damping the model used.
     """
@@ -106,6 +106,13 @@ class RootSweepCurve:
     frequency_hz: np.ndarray
     damping_ratio: np.ndarray
     modal_damping: float | None = None
+
+    @property
+    def natural_frequency_hz(self) -> np.ndarray:
+        """|lambda| / 2 pi = f_d / sqrt(1 - zeta^2), shape (m, n): the undamped natural frequency, the one the
+        identification gives (``frequency_hz`` of ``tunnel-sim flutter --sweep`` is the damped Im(lambda) / 2 pi)."""
+        z = np.clip(self.damping_ratio, -0.999, 0.999)
+        return self.frequency_hz / np.sqrt(1.0 - z ** 2)
 
 
 @dataclass(frozen=True)
@@ -162,14 +169,16 @@ class TheoryData:
         return None
 
     def modes_at(self, alpha_deg: float, speed_mps: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """The model's modal frequencies (Hz) and damping ratios at this angle and speed, each shape (n,).
+        """The model's undamped natural frequencies |lambda| / 2 pi (Hz, like the identification's) and damping
+        ratios at this angle and speed, each shape (n,).
 
         Linear in speed between the sweep's points; None outside its range or without a sweep at the angle.
         """
         c = self.sweep_at(alpha_deg)
         if c is None or c.speeds_mps.size == 0 or not c.speeds_mps[0] - 1e-6 <= speed_mps <= c.speeds_mps[-1] + 1e-6:
             return None
-        f = np.array([np.interp(speed_mps, c.speeds_mps, c.frequency_hz[:, k]) for k in range(c.frequency_hz.shape[1])])
+        fn = c.natural_frequency_hz
+        f = np.array([np.interp(speed_mps, c.speeds_mps, fn[:, k]) for k in range(fn.shape[1])])
         z = np.array([np.interp(speed_mps, c.speeds_mps, c.damping_ratio[:, k]) for k in range(c.damping_ratio.shape[1])])
         return f, z
 
