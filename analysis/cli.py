@@ -9,9 +9,18 @@ Commands (JSON keys fixed; scripts read them)::
             "skipped_dwells": [{"speed_mps", "alpha_deg", "start_s", "end_s", "status", "lost_spans_s"}, ...]}
     analysis flutter FILE... --calibration CAL.json [--json]
         -> {"angles": [{"alpha_deg", "onset_speed_mps", "onset_frequency_hz", "subcritical_estimate_mps", ...}]}
+        (subcritical_estimate_mps: the Zimmerman-Weissenburger prediction of predict-flutter, with its
+        interval and lower bound beside it, "predictions" and "identified" as predict-flutter gives them; the old
+        line through the damping as "damping_line_estimate_mps")
     analysis export FILE [--calibration CAL.json] --format csv|parquet|netcdf --out PATH
         (every sample of every channel with time, run, dwell, speed and angle columns; units in the CSV's
         ``#`` header lines, in Parquet's field metadata, in netCDF's attributes)
+    analysis predict-flutter FILE --calibration CAL.json [--below U | --below-fraction F] [--rig NAME] [--json]
+        -> {"angles": [{"alpha_deg", "predictions": [{"method", "flutter_speed_mps", "interval_90_mps",
+                        "lower_bound_90_mps", "dwells_used", "note"}],
+                        "identified": [{"speed_mps", "modes": [{"frequency_hz", "damping_ratio",
+                                        "damping_ratio_sd", "frequency_hz_sd"}]}]}], "skipped_dwells": [...]}
+        (exit 2 when no method could predict anything, not even a lower bound)
     analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR [--flutter-json ONSET.json]
         (--flutter-json: also the onset document of ``analysis flutter --json``, from the same dwell
         analysis, written before the figures)
@@ -87,7 +96,7 @@ def _settings(args: argparse.Namespace):
     return AnalysisSettings(highpass_hz=args.highpass_hz, settle_s=args.settle_s, critical_band_hz=band)
 
 
-def _analyse(args: argparse.Namespace):
+def _analyse(args: argparse.Namespace, identify: bool = False):
     from analysis.calibration.io import load_calibration
     from analysis.report.pipeline import analyse_dwells
 
@@ -98,6 +107,7 @@ def _analyse(args: argparse.Namespace):
     results = []
     swept = []
     skipped: list[dict[str, Any]] = []
+    args.identified = []
     for rec in recordings:
         if rec.tunnel is None or rec.accelerometer_v is None:
             continue
@@ -111,6 +121,10 @@ def _analyse(args: argparse.Namespace):
         try:
             results += analyse_dwells(rec, cal, args.thickness_m, _settings(args), on_skipped=on_skipped)
             swept.append(rec)
+            if identify:
+                from analysis.prediction.recording import identify_recording
+
+                args.identified += identify_recording(rec, cal, settle_s=args.settle_s, warn=_warn)[0]
         except AnalysisInputError as exc:
             if "no settled dwell" in str(exc):
                 continue  # e.g. a calibration-only run
@@ -217,8 +231,8 @@ def _write_atomically(path: Path, text: str) -> None:
 def cmd_flutter(args: argparse.Namespace) -> int:
     from analysis.report.pipeline import analyse_flutter
 
-    _, swept, results = _analyse(args)
-    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args))
+    _, swept, results = _analyse(args, identify=True)
+    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args), args.identified)
     if args.json:
         _print_json(_onset_document(angles))
         return 0
@@ -226,11 +240,14 @@ def cmd_flutter(args: argparse.Namespace) -> int:
     def fmt(x: float | None, spec: str = ".2f") -> str:
         return "-" if x is None or not math.isfinite(x) else format(x, spec)
 
-    print(f"{'alpha':>6} {'onset m/s':>10} {'+/-':>5} {'f Hz':>7} {'subcritical m/s':>16}")
+    print(f"{'alpha':>6} {'onset m/s':>10} {'+/-':>5} {'f Hz':>7} {'ZW m/s':>8} {'90 % interval':>15} {'90 % lower':>10}")
     for a in angles:
         o = a.onset
+        zw = a.prediction.prediction("zimmerman_weissenburger") if a.prediction is not None else None
+        iv = "-" if zw is None or zw.interval_90_mps is None else "%.1f .. %.1f" % zw.interval_90_mps
         print(f"{a.alpha_deg:6.2f} {fmt(o.onset_speed_mps):>10} {fmt(o.speed_uncertainty_mps):>5} "
-              f"{fmt(o.onset_frequency_hz):>7} {fmt(a.subcritical.speed_mps):>16}")
+              f"{fmt(o.onset_frequency_hz):>7} {fmt(None if zw is None else zw.flutter_speed_mps):>8} {iv:>15} "
+              f"{fmt(None if zw is None else zw.lower_bound_90_mps):>10}")
     return 0
 
 
@@ -243,8 +260,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     onset_path = Path(args.flutter_json) if args.flutter_json else None
     if onset_path is not None and not onset_path.parent.is_dir():
         raise AnalysisInputError(f"--flutter-json {args.flutter_json}: no such directory {str(onset_path.parent)!r}")
-    cal, swept, results = _analyse(args)
-    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args))
+    cal, swept, results = _analyse(args, identify=True)
+    angles = analyse_flutter(results, _turbulence_intensity(swept), _settings(args), args.identified)
     if onset_path is not None:  # before the figures: the onset stands even if a figure fails
         _write_atomically(onset_path, strict_json.dumps(_onset_document(angles), indent=1))
         print(f"flutter onset written to {onset_path}")
@@ -273,6 +290,43 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise AnalysisInputError(str(exc)) from None
     print(f"{table.n_rows} samples of {len(table.attrs['run_ids'])} run(s), {len(table.columns)} columns, "
           f"written to {out} ({args.format})")
+    return 0
+
+
+def cmd_predict_flutter(args: argparse.Namespace) -> int:
+    from analysis.prediction import predict_from_recording
+
+    doc = predict_from_recording(args.file, args.calibration, below_mps=args.below, below_fraction=args.below_fraction,
+                                 rig=args.rig, settle_s=args.settle_s, warn=_warn)
+    anything = any(p["flutter_speed_mps"] is not None or p["lower_bound_90_mps"] is not None
+                   for a in doc["angles"] for p in a["predictions"])
+    if args.json:
+        _print_json(doc)
+    else:
+        def fmt(x: float | None) -> str:
+            return "-" if x is None else f"{x:.2f}"
+
+        for a in doc["angles"]:
+            below = "" if a["below_mps"] is None else f" (dwells below {a['below_mps']:g} m/s)"
+            print(f"alpha {a['alpha_deg']:g} deg{below}")
+            print(f"  {'method':<24} {'U_f m/s':>8} {'90 % interval':>17} {'90 % lower':>10}  note")
+            for p in a["predictions"]:
+                iv = p["interval_90_mps"]
+                ivs = "-" if iv is None else f"{iv[0]:.2f} .. {iv[1]:.2f}"
+                print(f"  {p['method']:<24} {fmt(p['flutter_speed_mps']):>8} {ivs:>17} "
+                      f"{fmt(p['lower_bound_90_mps']):>10}  {p['note']}")
+            print("  identified modes: U m/s: f Hz (sd) zeta (sd)")
+            for d in a["identified"]:
+                print(f"  {d['speed_mps']:6.2f}: " + "; ".join(
+                    f"{m['frequency_hz']:.2f} ({m['frequency_hz_sd']:.2f}) {m['damping_ratio']:.4f} "
+                    f"({m['damping_ratio_sd']:.4f})" for m in d["modes"]))
+        for sk in doc["skipped_dwells"]:
+            print(f"skipped: {sk['speed_mps']:g} m/s, alpha {sk['alpha_deg']:g} deg: {sk['reason']}")
+    if not anything:
+        _warn(f"{args.file}: nothing could be predicted: " + "; ".join(
+            f"alpha {a['alpha_deg']:g}: " + " / ".join(f"{p['method']}: {p['note']}" for p in a["predictions"])
+            for a in doc["angles"]))
+        return 2
     return 0
 
 
@@ -324,6 +378,20 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
     p.set_defaults(func=cmd_flutter)
+    p = sub.add_parser("predict-flutter", help="flutter speed predicted from subcritical dwells (identified modes, "
+                       "Zimmerman-Weissenburger, damping extrapolation, ARMA/Jury, envelope test), 90 % intervals")
+    p.add_argument("file", metavar="FILE", help="MCAP recording of the DAQ")
+    _rig_option(p)
+    p.add_argument("--calibration", required=True, metavar="CAL.json", help="calibration file from 'analysis calibrate'")
+    p.add_argument("--settle-s", type=float, default=5.0, dest="settle_s",
+                   help="time discarded after the fan reaches each set point, s (default 5)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--below", type=float, default=None, metavar="U",
+                       help="predict from the dwells below U m/s (default: every dwell)")
+    group.add_argument("--below-fraction", type=float, default=None, dest="below_fraction", metavar="F",
+                       help="predict from the dwells below F times each angle's highest dwell speed")
+    p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
+    p.set_defaults(func=cmd_predict_flutter)
     p = sub.add_parser("report", help="the paper's figures and a Markdown report")
     p.add_argument("files", nargs="+", metavar="FILE")
     _common(p)
