@@ -183,6 +183,8 @@ def _timed_dwell(sim, speed_mps: float, alpha_deg: float, sim_s: float, settle_s
     """:func:`rig_rtf`'s dwell on a built rig."""
     sim.warm_up()
     sim.set_alpha(alpha_deg)
+    while sim.mount_moving:  # the mount turns with the tunnel off, then the fan starts
+        sim.step_block()
     sim.set_speed(speed_mps)
     sim.start()
     while sim.time_s < settle_s:

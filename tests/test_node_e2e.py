@@ -25,7 +25,7 @@ from daq import wire
 from daq.wire.session import open_session, zenoh_config
 from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.commands.cmd import send_command
-from tunnel_sim.config import InstrumentsConfig, NodeConfig, SimConfig
+from tunnel_sim.config import InstrumentsConfig, MountConfig, NodeConfig, SimConfig
 from tunnel_sim.node.commands import parse_script
 from tunnel_sim.node.node import TunnelNode
 from tunnel_sim.rig.simulation import RigSimulation
@@ -211,7 +211,8 @@ def test_commands_round_trip_with_every_error_class(base_setup):
         assert started["run_state"] == "running"
         assert cmd(client, rig, "start")["error"].startswith("refused: start: the tunnel is already running")
         assert cmd(client, rig, "calibrate_strain", tip_deflection_m=0.01)["error"].startswith("refused")
-        assert cmd(client, rig, "set_alpha", alpha_deg=1.5)["state"]["alpha_deg"] == 1.5
+        # the angle interlock: 20 m/s is above mount.alpha_change_max_speed_mps (10 m/s by default)
+        assert cmd(client, rig, "set_alpha", alpha_deg=1.5)["error"].startswith("refused: set_alpha: interlock alpha_speed")
         # The fan follows the set point in the first block stepped after the boundary at which start acted.
         st = node.wait_block(client, after=started["block_index"])
         assert st["speed_mps"] == pytest.approx(20.0) and st["run_state"] == "running"  # no fan lag in this config
@@ -228,9 +229,9 @@ def test_commands_round_trip_with_every_error_class(base_setup):
         assert [e.sequence for e in events] == list(range(len(events)))
         commands = [json.loads(e.payload_json) for e in events if e.kind == wire.EventKind.COMMAND]
         refused = [c for c in commands if not c["ok"]]
-        assert len(refused) == len(cases) + 2  # every refused command is in the event log (status is not)
+        assert len(refused) == len(cases) + 3  # every refused command is in the event log (status is not)
         accepted = [c["action"] for c in commands if c["ok"]]
-        assert accepted == ["set_speed", "start", "set_alpha", "stop", "emergency_stop", "end_run"]
+        assert accepted == ["set_speed", "start", "stop", "emergency_stop", "end_run"]
         assert any(e.kind == wire.EventKind.ALARM and "emergency stop" in e.text for e in events)
         # The whole time the simulation was stepping: sensor values are finite volts within range.
         blocks = col.decoded(wire.sensor_key(rig, "strain"))
@@ -289,7 +290,9 @@ def test_sensors_over_zenoh_match_the_truth(base_setup):
 
 def _recorded_run(setup, fast: bool, run_id: str, duration_s: float):
     ep, rig = free_tcp_endpoint(), "e2edet"
-    cfg = e2e_cfg(fan_tau_s=0.5, turbulence=0.01, node=NodeConfig(speed_quantum_mps=1.0))
+    # the angle changes at 33 m/s: the angle interlock's speed raised above it for this test
+    cfg = e2e_cfg(fan_tau_s=0.5, turbulence=0.01, node=NodeConfig(speed_quantum_mps=1.0),
+                  mount=MountConfig(alpha_change_max_speed_mps=40.0))
     script = parse_script([{"t_s": 0.0, "action": "set_alpha", "alpha_deg": 1.0},
                            {"t_s": 0.0, "action": "set_speed", "speed_mps": 30.0},
                            {"t_s": 0.0, "action": "start"},

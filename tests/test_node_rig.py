@@ -49,6 +49,8 @@ def test_accelerometer_and_strain_read_the_truth(base_setup):
     cfg = quiet_cfg(turbulence=0.01)
     sim = make_sim(base_setup, cfg)
     sim.set_alpha(1.0)
+    while sim.mount_moving:  # the mount turns with the tunnel off, then the fan starts
+        sim.step_block()
     sim.set_speed(25.0)
     sim.start()
     blocks = run_blocks(sim, 12)
@@ -237,6 +239,8 @@ def test_protection_trips_on_out_of_range_response(base_setup):
     cfg = quiet_cfg(protection=ProtectionConfig(max_tip_deflection_over_h=0.5))
     sim = make_sim(base_setup, cfg)
     sim.set_alpha(3.0)
+    while sim.mount_moving:  # the mount turns with the tunnel off, then the fan starts
+        sim.step_block()
     sim.set_speed(40.0)
     sim.start()
     events = []

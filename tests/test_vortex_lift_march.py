@@ -153,6 +153,8 @@ def _node_tip_amplitude(setup, speed_mps, alpha_deg, seconds, aero_model="rom"):
 
     sim = RigSimulation(setup, 2, aero_model=aero_model)
     sim.set_alpha(alpha_deg)
+    while sim.mount_moving:  # the mount turns with the tunnel off, then the fan starts
+        sim.step_block()
     sim.set_speed(speed_mps)
     sim.start()
     blocks = [sim.step_block() for _ in range(int(round(seconds / sim.block_duration_s)))]

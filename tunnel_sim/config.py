@@ -418,6 +418,10 @@ class TunnelConfig:
         without bound as U -> 0; below this the plate is stepped in still air).
     fan_time_constant_s : float
         First-order lag of the fan's speed response, s.
+    estop_deceleration_mps2 : float
+        Deceleration of the fan's brake after an emergency stop, m/s^2: the speed falls at this constant rate
+        to zero (not the lag's exponential spin-down). The default, 30 m/s^2, is the fastest deceleration the
+        fan shows in normal use: the lag's initial ``speed_max_mps / fan_time_constant_s`` from full speed.
     turbulence : TurbulenceConfig
         Gust field.
     """
@@ -425,12 +429,14 @@ class TunnelConfig:
     speed_max_mps: float = 60.0
     speed_min_running_mps: float = 2.0
     fan_time_constant_s: float = 2.0
+    estop_deceleration_mps2: float = 30.0
     turbulence: TurbulenceConfig = field(default_factory=TurbulenceConfig)
 
     def __post_init__(self) -> None:
         _in_range("tunnel", "speed_max_mps", self.speed_max_mps, 0.0, 300.0, lo_open=True)
         _in_range("tunnel", "speed_min_running_mps", self.speed_min_running_mps, 0.0, self.speed_max_mps, lo_open=True)
         _in_range("tunnel", "fan_time_constant_s", self.fan_time_constant_s, 0.0, 120.0)
+        _in_range("tunnel", "estop_deceleration_mps2", self.estop_deceleration_mps2, 0.0, 1000.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -441,14 +447,23 @@ class MountConfig:
     ----------
     alpha_min_deg, alpha_max_deg : float
         Allowed root angle of attack range, deg (paper: 0 to 4).
+    slew_rate_deg_per_s : float
+        Rate at which the mount turns to a new angle, deg/s (the angle ramps linearly to the set angle).
+    alpha_change_max_speed_mps : float
+        Interlock: highest tunnel speed (actual, and the set point the fan is heading to) at which the angle
+        may be changed, m/s; while the mount is turning the fan is held at or below it.
     """
 
     alpha_min_deg: float = 0.0
     alpha_max_deg: float = 4.0
+    slew_rate_deg_per_s: float = 1.0
+    alpha_change_max_speed_mps: float = 10.0
 
     def __post_init__(self) -> None:
         _in_range("mount", "alpha_min_deg", self.alpha_min_deg, -15.0, 15.0)
         _in_range("mount", "alpha_max_deg", self.alpha_max_deg, self.alpha_min_deg, 15.0)
+        _in_range("mount", "slew_rate_deg_per_s", self.slew_rate_deg_per_s, 0.0, 100.0, lo_open=True)
+        _in_range("mount", "alpha_change_max_speed_mps", self.alpha_change_max_speed_mps, 0.0, 300.0)
 
 
 @dataclass(frozen=True)

@@ -71,8 +71,8 @@ from typing import TYPE_CHECKING
 from daq._lazy import lazy_face
 
 if TYPE_CHECKING:
-    from daq.wire.commands import (COMMAND_PARAMS, CommandError, decode_command, decode_reply, encode_command,
-                                   encode_reply_error, encode_reply_ok)
+    from daq.wire.commands import (COMMAND_PARAMS, INTERLOCK_ERROR, CommandError, decode_command, decode_reply,
+                                   encode_command, encode_reply_error, encode_reply_ok, refusing_interlock)
     from daq.wire.encoding import JSON_ENCODING, PROTOBUF_ENCODING, decode, encoding_for, message_class_for_encoding
     from daq.wire.keys import (KEY_ROOT, SENSOR_NAMES, TOPIC_MESSAGE, ParsedKey, alive_key, alive_key_expr, cmd_key,
                                data_key_exprs, event_key, foreign_key, message_class_for_key, parse_key, rejected_key,
@@ -83,6 +83,8 @@ if TYPE_CHECKING:
 
 _MODULE_OF: dict[str, str] = {
     "COMMAND_PARAMS": "commands",
+    "INTERLOCK_ERROR": "commands",
+    "refusing_interlock": "commands",
     "CommandError": "commands",
     "decode_command": "commands",
     "decode_reply": "commands",
@@ -174,6 +176,8 @@ __all__ = [
     "WireError",
     "CommandError",
     "COMMAND_PARAMS",
+    "INTERLOCK_ERROR",
+    "refusing_interlock",
     "encode_command",
     "decode_command",
     "encode_reply_ok",

@@ -2,7 +2,8 @@
 
 A query carries ``{"action": "<name>", <params>}``; the reply is ``{"ok": true, "state": {...}}`` or
 ``{"ok": false, "error": "<what was wrong>"}``. :data:`COMMAND_PARAMS` names the actions and their parameters
-(with units). Range checks (speed range, angle range, the current run state) are the node's; the envelope
+(with units). A refusal by one of the node's interlocks reads ``refused: <action>: interlock <name>: <why>``
+(:data:`INTERLOCK_ERROR`; ``emergency_stop`` latches until ``reset``). Range checks (speed range, angle range, the current run state) are the node's; the envelope
 checks only the shape and that numbers are finite. Part of the node-DAQ contract, imported through
 :mod:`daq.wire`.
 """
@@ -11,11 +12,12 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any, Mapping
 
 from daq.wire.messages import WireError
 
-__all__ = ["CommandError", "COMMAND_PARAMS", "encode_command", "decode_command", "encode_reply_ok",
+__all__ = ["CommandError", "COMMAND_PARAMS", "INTERLOCK_ERROR", "refusing_interlock", "encode_command", "decode_command", "encode_reply_ok",
            "encode_reply_error", "decode_reply"]
 
 
@@ -28,6 +30,7 @@ COMMAND_PARAMS: dict[str, dict[str, str]] = {
     "start": {},
     "stop": {},
     "emergency_stop": {},
+    "reset": {},
     "end_run": {},
     "set_speed": {"speed_mps": "tunnel speed set point, m/s"},
     "set_alpha": {"alpha_deg": "root angle of attack, deg"},
@@ -43,6 +46,15 @@ COMMAND_PARAMS: dict[str, dict[str, str]] = {
 The node may accept more actions by passing its own table to :func:`decode_command`."""
 
 _ENVELOPE_KEYS = ("action",)
+
+INTERLOCK_ERROR = re.compile(r"^refused: (?P<action>[a-z_]+): interlock (?P<interlock>[a-z_]+): ")
+"""How an error reply names the interlock that refused the command (groups ``action`` and ``interlock``)."""
+
+
+def refusing_interlock(error: str) -> str | None:
+    """The interlock named by an error reply's text, or None when no interlock refused it."""
+    m = INTERLOCK_ERROR.match(error) if isinstance(error, str) else None
+    return m.group("interlock") if m else None
 
 
 def _reject_constant(name: str) -> Any:

@@ -109,6 +109,9 @@ _MESSAGES: dict[str, list[tuple[str, int, str, bool]]] = {
         ("run_state", 11, ".vwt.wire.v1.RunState", False),
         ("segment_id", 12, "uint32", False),  # increments at every set-point change (dwell id)
         ("turbulence_spectrum", 13, "string", False),  # "dryden" or "von_karman"
+        # Added in v1 (compatible: docs/RECORDING_FORMAT.md); recordings made before read false / "".
+        ("estop_latched", 14, "bool", False),  # the emergency stop is latched (motion refused until reset)
+        ("estop_cause", 15, "string", False),  # why it latched, one line ("" when not latched)
     ],
     # Everything that happens: commands, state changes, calibration set values, alarms, run start/end.
     "Event": [

@@ -88,6 +88,8 @@ def apply_command(sim: RigSimulation, action: str, params: dict[str, float]) -> 
         return sim.stop()
     if action == "emergency_stop":
         return sim.emergency_stop()
+    if action == "reset":
+        return sim.reset()
     if action == "calibrate_accelerometer":
         return sim.calibrate_accelerometer(params["amplitude_m"], params["frequency_hz"])
     if action == "calibrate_strain":

@@ -80,7 +80,8 @@ def state_message(rig: str, run_id: str, s: StateData):
                             turbulence_intensity=s.turbulence_intensity,
                             turbulence_length_scale_m=s.turbulence_length_scale_m,
                             run_state=wire.RunState.value(s.run_state), segment_id=s.segment_id,
-                            turbulence_spectrum=s.turbulence_spectrum)
+                            turbulence_spectrum=s.turbulence_spectrum, estop_latched=s.estop_latched,
+                            estop_cause=s.estop_cause)
 
 
 def event_message(rig: str, run_id: str, e: EventData):

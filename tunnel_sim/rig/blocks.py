@@ -90,6 +90,8 @@ class StateData:
     turbulence_spectrum: str
     run_state: str
     segment_id: int
+    estop_latched: bool = False
+    estop_cause: str = ""
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,28 @@ state these methods read and write, and the stepping): commands are applied betw
 set point, the angle, the fixtures or the run state, record events, and are refused with
 :class:`CommandRefused` (changing nothing) when they do not fit the state. See
 :mod:`tunnel_sim.rig.simulation` for the run states and the fixtures.
+
+Interlocks
+----------
+A refusal by an interlock names it: the message reads ``<action>: interlock <name>: <why>`` and
+:attr:`CommandRefused.interlock` is ``<name>`` (one of :data:`INTERLOCKS`).
+
+- ``emergency_stop``: ``emergency_stop`` latches. The set point goes to zero, a calibration fixture comes
+  off, and the fan brakes to zero at ``tunnel.estop_deceleration_mps2`` (a constant deceleration, not the
+  lag's spin-down). Every motion command (``start``, ``set_speed``, ``set_alpha``, the two calibrations) is
+  refused until ``reset``; ``status``, ``emergency_stop`` (again: accepted, the first cause is kept),
+  ``calibrate_end`` and ``end_run`` are not motion and stay allowed. The latch and its cause are in
+  :meth:`RigControl.status` and in every published tunnel state.
+- ``fan_turning``: ``reset`` is refused while the fan is still braking (speed at or above
+  ``tunnel.speed_min_running_mps``). ``reset`` with nothing latched is refused (no interlock: there is
+  nothing to reset).
+- ``alpha_speed``: ``set_alpha`` to a new angle is refused while the tunnel speed, or the set point the
+  running fan is heading to, is above ``mount.alpha_change_max_speed_mps``.
+- ``mount_moving``: not a refusal: while the mount turns (at ``mount.slew_rate_deg_per_s``), the fan's
+  target is held at or below ``mount.alpha_change_max_speed_mps``; it resumes the set point when the mount
+  is in position. ``status`` says so in ``interlocks_active``.
+
+``stop`` sets the speed set point to zero as well (the next ``start`` starts from zero).
 """
 
 from __future__ import annotations
@@ -21,15 +43,38 @@ from tunnel_sim.rig.blocks import EventData
 from tunnel_sim.rig.fan import validate_alpha, validate_speed
 from tunnel_sim.rig.fixtures import PistonSetting, static_load_calibration
 
-__all__ = ["RUN_STATES", "CommandRefused", "RigControl"]
+__all__ = ["INTERLOCKS", "MOTION_COMMANDS", "RUN_STATES", "CommandRefused", "RigControl"]
 
 
 RUN_STATES = ("idle", "running", "calibrating", "stopped", "alarm")
 """Run states, as in :data:`daq.wire.RunState` (lower case)."""
 
 
+INTERLOCKS = ("emergency_stop", "fan_turning", "alpha_speed", "mount_moving")
+"""The interlocks' names (module docstring)."""
+
+MOTION_COMMANDS = ("start", "set_speed", "set_alpha", "calibrate_accelerometer", "calibrate_strain")
+"""Commands refused while the emergency stop is latched."""
+
+
 class CommandRefused(ValueError):
-    """A command that does not fit the rig's state or range; the message says what was wrong. Nothing changed."""
+    """A command that does not fit the rig's state or range; the message says what was wrong. Nothing changed.
+
+    Parameters
+    ----------
+    message : str
+        What was wrong (for an interlock: ``<action>: interlock <name>: <why>``).
+    interlock : str, optional
+        The interlock that refused it (one of :data:`INTERLOCKS`), or None for a range or state refusal.
+    """
+
+    def __init__(self, message: str, interlock: str | None = None) -> None:
+        super().__init__(message)
+        self.interlock = interlock
+
+
+def _interlock(action: str, name: str, why: str) -> CommandRefused:
+    return CommandRefused(f"{action}: interlock {name}: {why}", interlock=name)
 
 
 class RigControl:
@@ -50,7 +95,11 @@ class RigControl:
     static_modal: Any
     run_state: str
     speed_set_mps: float
-    alpha_deg: float
+    alpha_set_deg: float
+    _alpha_from_deg: float
+    _alpha_t0_s: float
+    estop_latched: bool
+    estop_cause: str
     fan_speed_mps: float
     segment_id: int
     block_index: int
@@ -93,8 +142,57 @@ class RigControl:
 
     @property
     def fan_target_mps(self) -> float:
-        """What the fan follows: the set point while running, else zero."""
-        return self.speed_set_mps if self.run_state == "running" else 0.0
+        """What the fan follows now (:meth:`fan_target_at` the current block boundary), m/s."""
+        return self.fan_target_at(self.time_s)
+
+    def fan_target_at(self, t_s: float) -> float:
+        """What the fan follows at time ``t_s``: the set point while running, else zero; held at or below the
+        angle interlock's speed while the mount turns (``mount_moving``), m/s."""
+        if self.run_state != "running" or self.estop_latched:
+            return 0.0
+        if self.alpha_at(t_s) != self.alpha_set_deg:
+            return min(self.speed_set_mps, self.cfg.mount.alpha_change_max_speed_mps)
+        return self.speed_set_mps
+
+    @property
+    def fan_braking(self) -> bool:
+        """True while the emergency-stop brake acts on the fan (latched and the fan not yet at zero)."""
+        return self.estop_latched and self.fan_speed_mps > 0.0
+
+    def alpha_at(self, t_s: float) -> float:
+        """The mount's angle at simulation time ``t_s`` (>= the last set_alpha), deg: a linear slew to the set angle.
+
+        Parameters
+        ----------
+        t_s : float
+            Simulation time, s.
+        """
+        delta = self.alpha_set_deg - self._alpha_from_deg
+        if delta == 0.0:
+            return self.alpha_set_deg
+        travel = self.cfg.mount.slew_rate_deg_per_s * max(0.0, t_s - self._alpha_t0_s)
+        if travel >= abs(delta):
+            return self.alpha_set_deg
+        return self._alpha_from_deg + math.copysign(travel, delta)
+
+    @property
+    def alpha_deg(self) -> float:
+        """The mount's angle at the current block boundary, deg."""
+        return self.alpha_at(self.time_s)
+
+    @property
+    def mount_moving(self) -> bool:
+        """True while the mount has not reached its set angle (at the current block boundary)."""
+        return self.alpha_deg != self.alpha_set_deg
+
+    def interlocks_active(self) -> list[str]:
+        """Interlocks acting now (:data:`INTERLOCKS`), for the state."""
+        out = []
+        if self.estop_latched:
+            out.append("emergency_stop")
+        if self.mount_moving:
+            out.append("mount_moving")
+        return out
 
     def status(self) -> dict[str, Any]:
         """The rig's state as a JSON-ready dict (SI units in the keys)."""
@@ -107,6 +205,10 @@ class RigControl:
             "speed_set_mps": self.speed_set_mps,
             "speed_mps": self.fan_speed_mps,
             "alpha_deg": self.alpha_deg,
+            "alpha_set_deg": self.alpha_set_deg,
+            "estop_latched": self.estop_latched,
+            "estop_cause": self.estop_cause or None,
+            "interlocks_active": self.interlocks_active(),
             "segment_id": self.segment_id,
             "tip_deflection_m": tip if math.isfinite(tip) else None,
             "calibration": ("piston" if self._piston is not None else "static_load" if self._static_q is not None else None),
@@ -123,6 +225,11 @@ class RigControl:
     def _check_not_finished(self) -> None:
         if self.finished:
             raise CommandRefused("the run has ended (end_run); start a new node for a new run")
+
+    def _check_not_latched(self, action: str) -> None:
+        if self.estop_latched:
+            raise _interlock(action, "emergency_stop", f"the emergency stop is latched ({self.estop_cause}); "
+                             "send reset once the fan has stopped")
 
     def _check_tunnel_off(self, action: str) -> None:
         if self.run_state == "running":
@@ -144,6 +251,7 @@ class RigControl:
             u = validate_speed(self.cfg.tunnel, speed_mps)
         except ValueError as exc:
             raise CommandRefused(f"set_speed: {exc}") from None
+        self._check_not_latched("set_speed")
         if self.run_state == "calibrating":
             raise CommandRefused("set_speed: a calibration is in progress (tunnel off); send calibrate_end first")
         if self.run_state == "alarm":
@@ -153,22 +261,31 @@ class RigControl:
         return self.status()
 
     def set_alpha(self, alpha_deg: float) -> dict[str, Any]:
-        """Root angle of attack of the mount, deg."""
+        """Root angle of attack of the mount, deg: the mount turns to it at ``mount.slew_rate_deg_per_s``."""
         self._check_not_finished()
         try:
             a = validate_alpha(self.cfg.mount, alpha_deg)
         except ValueError as exc:
             raise CommandRefused(f"set_alpha: {exc}") from None
+        self._check_not_latched("set_alpha")
         if self.run_state in ("calibrating", "alarm"):
             raise CommandRefused(f"set_alpha: not while {self.run_state}"
                                  + ("; send calibrate_end first" if self.run_state == "calibrating" else "; acknowledge with stop first"))
-        self.alpha_deg = a
+        limit = self.cfg.mount.alpha_change_max_speed_mps
+        heading = self.speed_set_mps if self.run_state == "running" else 0.0
+        if a != self.alpha_set_deg and max(self.fan_speed_mps, heading) > limit:
+            raise _interlock("set_alpha", "alpha_speed",
+                             f"the tunnel is at {self.fan_speed_mps:.2f} m/s heading to {heading:g} m/s, above "
+                             f"{limit:g} m/s, the highest speed at which the angle may change; slow down first")
+        now = self.alpha_deg
+        self._alpha_from_deg, self._alpha_t0_s, self.alpha_set_deg = now, self.time_s, a
         self.segment_id += 1
         return self.status()
 
     def start(self) -> dict[str, Any]:
         """Run the tunnel: the fan follows the set point."""
         self._check_not_finished()
+        self._check_not_latched("start")
         if self.run_state == "running":
             raise CommandRefused("start: the tunnel is already running")
         if self.run_state == "calibrating":
@@ -180,9 +297,10 @@ class RigControl:
         return self.status()
 
     def stop(self) -> dict[str, Any]:
-        """Fan to zero (normal spin-down), or acknowledge an alarm."""
+        """Fan to zero (normal spin-down) and the set point to zero, or acknowledge an alarm."""
         self._check_not_finished()
         if self.run_state == "running":
+            self.speed_set_mps = 0.0
             self._set_state("stopped", "stop")
         elif self.run_state == "alarm":
             self._reseat(np.zeros(self.n_modes), np.zeros(self.n_modes), self._rows_next)
@@ -195,20 +313,52 @@ class RigControl:
         return self.status()
 
     def emergency_stop(self) -> dict[str, Any]:
-        """Set point to zero and fixtures off, from any state; publishes an alarm event."""
+        """Latch the emergency stop, from any state: set point to zero, fixtures off, the fan brakes to zero.
+
+        Publishes an alarm event with the cause; a second ``emergency_stop`` while latched is accepted and keeps
+        the first cause. Motion commands are refused until :meth:`reset`.
+        """
         self._check_not_finished()
+        first = not self.estop_latched
         self.speed_set_mps = 0.0
         if self.run_state == "calibrating":
             self._end_calibration("emergency stop")
         if self.run_state != "alarm":
             self._set_state("stopped", "emergency stop")
+        # the mount stops where it is
+        here = self.alpha_deg
+        self._alpha_from_deg, self._alpha_t0_s, self.alpha_set_deg = here, self.time_s, here
+        if first:
+            self.estop_latched = True
+            self.estop_cause = (f"emergency_stop by the operator at t = {self.time_s:.2f} s, "
+                                f"fan at {self.fan_speed_mps:.2f} m/s")
         self.segment_id += 1
-        self.emit("alarm", "emergency stop by the operator: fan set point to zero", {"reason": "emergency_stop"})
+        decel = self.cfg.tunnel.estop_deceleration_mps2
+        self.emit("alarm", f"emergency stop by the operator: latched, fan braking at {decel:g} m/s^2"
+                  + ("" if first else " (already latched)"),
+                  {"reason": "emergency_stop", "interlock": "emergency_stop", "latched": True,
+                   "cause": self.estop_cause, "deceleration_mps2": decel})
+        return self.status()
+
+    def reset(self) -> dict[str, Any]:
+        """Clear the emergency-stop latch once the fan has stopped (the rig stays stopped, set point zero)."""
+        self._check_not_finished()
+        if not self.estop_latched:
+            raise CommandRefused("reset: nothing is latched (no emergency stop to reset)")
+        off = self.cfg.tunnel.speed_min_running_mps
+        if self.fan_speed_mps >= off:
+            raise _interlock("reset", "fan_turning", f"the fan is still braking ({self.fan_speed_mps:.2f} m/s); "
+                             f"reset once it is below {off:g} m/s")
+        cause, self.estop_latched, self.estop_cause = self.estop_cause, False, ""
+        self.segment_id += 1
+        self.emit("alarm", "emergency stop reset by the operator",
+                  {"reason": "reset", "interlock": "emergency_stop", "latched": False, "cause": cause})
         return self.status()
 
     def calibrate_accelerometer(self, amplitude_m: float, frequency_hz: float) -> dict[str, Any]:
         """Piston calibration: the sensor, off the wing, is moved through ``amplitude_m`` at ``frequency_hz``."""
         self._check_not_finished()
+        self._check_not_latched("calibrate_accelerometer")
         self._check_tunnel_off("calibrate_accelerometer")
         nyq = 0.5 * self.fs_hz
         if not (amplitude_m > 0.0 and amplitude_m <= 0.05):
@@ -227,6 +377,7 @@ class RigControl:
     def calibrate_strain(self, tip_deflection_m: float) -> dict[str, Any]:
         """Static-load calibration: a tip load holds the tip at ``tip_deflection_m`` while the gauge is read."""
         self._check_not_finished()
+        self._check_not_latched("calibrate_strain")
         self._check_tunnel_off("calibrate_strain")
         limit = self.cfg.protection.max_tip_deflection_over_h * self.thickness_m
         if tip_deflection_m == 0.0 or abs(tip_deflection_m) > limit:

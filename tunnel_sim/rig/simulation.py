@@ -58,6 +58,10 @@ from tunnel_sim.rig.added_mass import loaded_model
 from tunnel_sim.rig.blocks import BlockOutput, EventData, SensorBlockData, StateData, TruthBlockData
 from tunnel_sim.rig.control import RUN_STATES, CommandRefused, RigControl
 from tunnel_sim.rig.fan import fan_lag_speeds, fan_step
+
+ALPHA_STEP_DEG = 0.02
+"""Largest change of the mount's angle over one marching chunk while it slews, deg (each chunk is marched at its
+mid-chunk angle, so the angle the model sees is within 0.01 deg of the linear slew)."""
 from tunnel_sim.rig.fixtures import PistonSetting, modal_data_from_model
 from tunnel_sim.rig.instruments import Accelerometer, StrainGauge, digitise, gauge_strain_from_modal, lsb_v
 from tunnel_sim.rig.protection import check_state
@@ -143,7 +147,9 @@ class RigSimulation(RigControl):
         # Run state
         self.run_state = "idle"
         self.speed_set_mps = 0.0
-        self.alpha_deg = float(min(max(0.0, cfg.mount.alpha_min_deg), cfg.mount.alpha_max_deg))
+        self.alpha_set_deg = float(min(max(0.0, cfg.mount.alpha_min_deg), cfg.mount.alpha_max_deg))
+        self._alpha_from_deg, self._alpha_t0_s = self.alpha_set_deg, 0.0
+        self.estop_latched, self.estop_cause = False, ""
         self.fan_speed_mps = 0.0
         self.segment_id = 0
         self.block_index = 0
@@ -210,21 +216,30 @@ class RigSimulation(RigControl):
         quantum = cfg.node.speed_quantum_mps
         turb = cfg.tunnel.turbulence
         gust_on = turb.intensity > 0.0 and (turb.vertical or turb.streamwise)
+        brake_mps2 = cfg.tunnel.estop_deceleration_mps2
+        slew = cfg.mount.slew_rate_deg_per_s
         while self._rows_next < need_index:
-            target = self.fan_target_mps  # a protection trip inside the block sets it to zero
-            if tau == 0.0:
-                self.fan_speed_mps = target  # a fan without lag follows at once
             st = self.stepper.state
             t = st.t_s
+            target = self.fan_target_at(t)  # a protection trip inside the block sets it to zero
+            braking = self.fan_braking  # the emergency-stop brake: constant deceleration to zero
+            if tau == 0.0 and not braking:
+                self.fan_speed_mps = target  # a fan without lag follows at once
             u_now = self.fan_speed_mps
             u_model = 0.0 if self.run_state == "alarm" else self._model_speed(u_now, target, quantum)
             dt = self.stepper.dt_s(u_model)
             t_need = (need_index - 1) / self.fs_hz
             n = max(1, int(math.ceil((t_need - t) / dt - 1e-9)))
             err = abs(u_now - target)
-            if err > 0.5 * quantum and tau > 0.0:
+            if braking:
+                n = min(n, max(1, int(quantum / brake_mps2 / dt)))
+            elif err > 0.5 * quantum and tau > 0.0:
                 n = min(n, max(1, int(quantum * tau / err / dt)))
+            moving = self.alpha_at(t) != self.alpha_set_deg
+            if moving:  # the mount turns: chunks of at most ALPHA_STEP_DEG, each at its mid-chunk angle
+                n = min(n, max(1, int(ALPHA_STEP_DEG / slew / dt)))
             n = min(n, 4096)
+            alpha_chunk_deg = self.alpha_at(t + 0.5 * n * dt) if moving else self.alpha_set_deg
             gw = gu = None
             if gust_on and u_model >= self.stepper.min_speed_mps:
                 self.gust.advance(1)
@@ -236,7 +251,7 @@ class RigSimulation(RigControl):
                 self.gust.advance(n)
             before = st.copy()
             try:
-                res = self.stepper.advance(u_model, math.radians(self.alpha_deg), n, gw, gu)
+                res = self.stepper.advance(u_model, math.radians(alpha_chunk_deg), n, gw, gu)
             except NewtonDivergence as exc:
                 self.stepper.state = before
                 self._trip(f"simulation diverged near t = {t:.4f} s ({exc}); tunnel stopped, plate reset to rest")
@@ -250,11 +265,15 @@ class RigSimulation(RigControl):
                 continue
             # Fan: exact over the chunk; the speed at each DAQ row from the closed form.
             blk = self._resampler.push(res.t_s, q_hist, v_hist)
-            if u_now == target or blk.times_s.size == 0:
-                u_rows = np.full(blk.times_s.size, u_now)
+            if braking:
+                u_rows = np.maximum(u_now - brake_mps2 * (blk.times_s - t), 0.0)
+                self.fan_speed_mps = fan_step(u_now, 0.0, float(res.t_s[-1] - t), 0.0, brake_mps2)
             else:
-                u_rows = fan_lag_speeds(u_now, target, blk.times_s - t, tau)
-            self.fan_speed_mps = fan_step(u_now, target, float(res.t_s[-1] - t), tau)
+                if u_now == target or blk.times_s.size == 0:
+                    u_rows = np.full(blk.times_s.size, u_now)
+                else:
+                    u_rows = fan_lag_speeds(u_now, target, blk.times_s - t, tau)
+                self.fan_speed_mps = fan_step(u_now, target, float(res.t_s[-1] - t), tau)
             self._collect(blk, u_rows)
 
     @staticmethod
@@ -360,9 +379,10 @@ class RigSimulation(RigControl):
         turb = self.cfg.tunnel.turbulence
         first_state = (-j0) % self._state_decim
         for i in range(first_state, n_blk, self._state_decim):
-            states.append(StateData(self._state_seq, (j0 + i) * period, self.speed_set_mps, float(u[i]), self.alpha_deg,
+            t_state = (j0 + i) * period
+            states.append(StateData(self._state_seq, t_state, self.speed_set_mps, float(u[i]), self.alpha_at(t_state),
                                     self.cfg.flow.air_density_kg_m3, turb.intensity, turb.length_scale_m, turb.spectrum,
-                                    self.run_state, self.segment_id))
+                                    self.run_state, self.segment_id, self.estop_latched, self.estop_cause))
             self._state_seq += 1
         self.block_index += 1
         return BlockOutput(k, j0 * period, sensors, truth, states, self.take_events())
