@@ -148,7 +148,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="write the chunk in progress at least every S seconds (default 0.5: a crash loses <= S)")
     p.add_argument("--rotate-size-mb", type=_positive, default=None, metavar="MB", help="new segment past MB megabytes")
     p.add_argument("--rotate-duration", type=_positive, default=None, metavar="S", help="new segment every S seconds")
-    p.add_argument("--keep-going", action="store_true", help="do not stop when the run ends (wait for the next run)")
+    ending = p.add_mutually_exclusive_group()
+    ending.add_argument("--until-run-end", action="store_true", help="stop (files finalised) when every run seen has "
+                        "ended: its run_end event, or its node gone for --node-timeout seconds (the default; "
+                        "stated for scripts)")
+    ending.add_argument("--keep-going", action="store_true", help="do not stop when the run ends (wait for the next run)")
     p.add_argument("--node-timeout", type=_positive, default=10.0, metavar="S",
                    help="a run whose node has gone (crashed: liveliness token and session gone) without run_end "
                         "counts as ended after S seconds (default 10)")

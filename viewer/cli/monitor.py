@@ -70,7 +70,8 @@ def run_monitor(args: argparse.Namespace) -> int:
 
     options = MonitorOptions(rig=None if args.all_rigs else args.rig, calibration=calibration,
                              exaggeration=args.exaggeration, mesh_rate_hz=args.mesh_rate,
-                             mesh_divisions=args.mesh_divisions, spectrum_window_s=args.spectrum_window)
+                             mesh_divisions=args.mesh_divisions, spectrum_window_s=args.spectrum_window,
+                             node_timeout_s=args.node_timeout)
     config = zenoh_config(listen=args.zenoh_listen,
                           connect=args.zenoh_connect if (args.zenoh_connect or args.zenoh_listen or args.zenoh_config)
                           else [DEFAULT_ENDPOINT], config_file=args.zenoh_config, mode=args.zenoh_mode)
@@ -86,7 +87,7 @@ def run_monitor(args: argparse.Namespace) -> int:
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, on_signal)
-        monitor.run_until(duration_s=args.duration, stop_on_run_end=args.exit_on_run_end)
+        monitor.run_until(duration_s=args.duration, stop_on_run_end=args.exit_on_run_end or args.until_run_end)
         runs = monitor.stop()
     finally:
         for sig, handler in previous.items():
@@ -122,7 +123,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "LCO amplitude. Runs alongside 'daq record' (never instead of it): it has its own Zenoh session "
                     "and drops what it cannot show in time, so it never slows the node. Joins a run in progress; a "
                     "node restart is a new run (a new recording; with --save the next numbered file). Stops on "
-                    "SIGINT/SIGTERM, --duration or (--exit-on-run-end) when the runs end.")
+                    "SIGINT/SIGTERM, --duration or (--until-run-end) when the runs end or their node dies.")
     rig = p.add_mutually_exclusive_group()
     rig.add_argument("--rig", default="default", help="rig name (default: default)")
     rig.add_argument("--all-rigs", action="store_true", help="every rig (vwt/*/...)")
@@ -146,7 +147,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spectrum-window", type=_positive, default=4.0, metavar="S",
                    help="the live spectrum is taken over the last S seconds of the accelerometer (default 4)")
     p.add_argument("--duration", type=_positive, default=None, metavar="S", help="stop after S wall-clock seconds")
-    p.add_argument("--exit-on-run-end", action="store_true", help="stop when every run seen has ended")
+    p.add_argument("--exit-on-run-end", action="store_true", help="stop when every run seen has ended (the same "
+                   "as --until-run-end)")
+    p.add_argument("--until-run-end", action="store_true", help="stop (the .rrd finalised) when every run seen has "
+                   "ended: its run_end, or its node gone (liveliness token vwt/<rig>/alive/<node> dropped) for "
+                   "--node-timeout seconds")
+    p.add_argument("--node-timeout", type=_positive, default=10.0, metavar="S", help="with --until-run-end: a run "
+                   "whose node has gone without run_end counts as ended after S seconds (default 10)")
     p.add_argument("--json", action="store_true", help="print a summary of each run as JSON on stdout at the end")
     g = p.add_argument_group("Zenoh")
     g.add_argument("--zenoh-connect", metavar="EP", action="append", default=None,

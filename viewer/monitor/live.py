@@ -127,14 +127,16 @@ class Monitor:
 
     def run_until(self, duration_s: float | None = None, stop_on_run_end: bool = False) -> None:
         """Poll until :meth:`request_stop`, ``duration_s`` wall seconds, or (``stop_on_run_end``) every run
-        seen has ended."""
+        seen has ended: its ``run_end``, or its node gone for :attr:`MonitorOptions.node_timeout_s`."""
         t_end = None if duration_s is None else time.monotonic() + duration_s
         while not self._stop.is_set():
             n = self.poll()
             if t_end is not None and time.monotonic() >= t_end:
                 break
-            if stop_on_run_end and self.runs and all(r.ended for r in self.runs):
-                break
+            if stop_on_run_end:
+                self._time_out_gone_nodes(time.monotonic())
+                if self.runs and all(r.ended for r in self.runs):
+                    break
             if n == 0:
                 self._stop.wait(0.002)
 
@@ -234,7 +236,7 @@ class Monitor:
                      _publish_ns: int | None) -> None:
         """A new event: ``run_end`` ends the run."""
         if level is not None and wire.EventKind.name(m.kind) == "run_end":
-            run.ended = True
+            run.ended, run.end_reason = True, "run_end"
             self.log(f"daq monitor: run {run.rig}/{run.run_id} ended at t = {m.t_s:.2f} s")
 
     def _after_run(self, run: MonitorRun, _parsed: wire.ParsedKey, _m: Message, first: bool,
@@ -296,6 +298,20 @@ class Monitor:
         run = self.current.get(rig)
         if run is not None and kind == "gone" and not run.ended:
             run.logger.note(run.accel_t_end_s, f"node {node} is gone (liveliness token dropped) before the run ended")
+            run.node_gone_monotonic = time.monotonic()
+        elif run is not None and kind == "alive":
+            run.node_gone_monotonic = None
+
+    def _time_out_gone_nodes(self, now: float) -> None:
+        """Runs whose node has been gone for ``node_timeout_s`` without ``run_end`` count as ended."""
+        limit = self.options.node_timeout_s
+        for run in self.current.values():
+            gone = run.node_gone_monotonic
+            if not run.ended and gone is not None and now - gone >= limit:
+                run.ended = True
+                run.end_reason = f"node gone without run_end for {limit:g} s"
+                self.log(f"daq monitor: run {run.rig}/{run.run_id} counts as ended: its node has been gone for "
+                         f"{limit:g} s without run_end")
 
     # ------------------------------------------------------------------------------------------ plate
     def _try_plate(self, run: MonitorRun) -> None:

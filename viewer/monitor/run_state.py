@@ -53,6 +53,9 @@ class MonitorOptions:
     ring_messages : int
         Capacity of the Zenoh ring buffer of the sensor blocks (all channels), messages; the truth's is a
         quarter of it. Beyond it, the oldest are overwritten (a gap in the monitor, never a wait in the node).
+    node_timeout_s : float
+        A run whose node's liveliness token has gone without its ``run_end`` counts as ended after this many
+        wall-clock seconds (the node died), s.
     """
 
     rig: str | None = "default"
@@ -66,10 +69,11 @@ class MonitorOptions:
     max_frame_lag_s: float = 0.5
     cache_dir: str | Path | None = None
     ring_messages: int = SENSOR_RING
+    node_timeout_s: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ("exaggeration", "mesh_rate_hz", "spectrum_window_s", "spectrum_interval_s", "flush_interval_s",
-                     "max_frame_lag_s"):
+                     "max_frame_lag_s", "node_timeout_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
                 raise ValueError(f"monitor option {name} must be a positive finite number, got {value!r}")
@@ -100,6 +104,8 @@ class MonitorRun:
     frames_skipped: int = 0
     frames_waiting: int = 0
     ended: bool = False
+    end_reason: str = ""
+    node_gone_monotonic: float | None = None
     late_messages: int = 0
     latency_s: list[float] = field(default_factory=list)
     pending_publish_ns: list[tuple[float, int]] = field(default_factory=list)  # (block's last sample s, publish ns)
@@ -124,7 +130,7 @@ class MonitorRun:
     def as_dict(self) -> dict[str, Any]:
         d = self.summary.as_dict()
         d.update({"index": self.index, "file": str(self.path) if self.path else None, "joined_at_s": self.joined_at_s,
-                  "ended": self.ended, "mesh_frames_skipped": self.frames_skipped,
+                  "ended": self.ended, "end_reason": self.end_reason, "mesh_frames_skipped": self.frames_skipped,
                   "mesh_frames_before_plate": self.frames_waiting, "late_messages": self.late_messages,
                   "latency": self.latency_stats(), "spectra": self.spectra,
                   "dominant_hz": self.last_spectrum.dominant_hz if self.last_spectrum else None,
