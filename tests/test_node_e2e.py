@@ -470,15 +470,24 @@ def test_cli_run_and_cmd(tmp_path):
             return subprocess.run(exe + ["cmd", *args, "--rig", "cli", "--connect", ep, "--timeout", timeout],
                                   cwd=REPO, env=env, capture_output=True, text=True, timeout=90)
 
-        r = run_cmd("status")
+        r = run_cmd("status", "--json")
         assert r.returncode == 0, r.stderr
         state = json.loads(r.stdout)["state"]
-        assert state["run_state"] == "running" and state["speed_set_mps"] == 20.0 and state["alpha_deg"] == 1.0
-        r = run_cmd("set_speed", "speed_mps=99")
+        assert state["run_state"] == "running" and state["speed_set_mps"] == 20.0 and state["alpha_set_deg"] == 1.0
+        r = run_cmd("set_speed", "speed_mps=99", "--json")
         assert r.returncode == 1 and "outside the allowed range" in json.loads(r.stdout)["error"]
+        # by default: one line, the node's words
+        r = run_cmd("set_speed", "speed_mps=99")
+        assert r.returncode == 1 and r.stdout.splitlines() == [
+            "refused: set_speed: tunnel speed 99 m/s is outside the allowed range [0, 60] m/s"]
+        r = run_cmd("emergency_stop")
+        assert r.returncode == 0 and len(r.stdout.splitlines()) == 1
+        assert r.stdout.startswith("accepted emergency_stop: stopped, fan ") and "E-STOP LATCHED" in r.stdout
+        r = run_cmd("start")
+        assert r.returncode == 1 and r.stdout.startswith("refused: start: interlock emergency_stop: ")
         r = run_cmd("set_speed", "speed=fast")
         assert r.returncode == 2
-        r = run_cmd("end_run")
+        r = run_cmd("end_run", "--json")
         assert r.returncode == 0 and json.loads(r.stdout)["state"]["finished"]
         out, err = proc.communicate(timeout=60)
         assert proc.returncode == 0, err
@@ -489,6 +498,9 @@ def test_cli_run_and_cmd(tmp_path):
             proc.terminate()
             proc.wait(30)
     nobody = free_tcp_endpoint()
-    r = subprocess.run(exe + ["cmd", "status", "--connect", nobody, "--timeout", "1"], cwd=REPO, env=env,
+    r = subprocess.run(exe + ["cmd", "status", "--connect", nobody, "--timeout", "1", "--json"], cwd=REPO, env=env,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 3 and "no reply" in json.loads(r.stdout)["error"]
+    r = subprocess.run(exe + ["cmd", "status", "--connect", nobody, "--timeout", "1"], cwd=REPO, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 3 and r.stdout == "no reply from vwt/default/cmd within 1 s\n"
