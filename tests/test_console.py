@@ -44,26 +44,36 @@ def _resonance_response(zeta: float, f_hz: float, n: int, seed: int) -> np.ndarr
     return lfilter(b, a, np.random.default_rng(seed).standard_normal(n + 50000))[-n:]
 
 
-def test_an_oscillation_is_found_with_its_frequency_and_amplitude():
+def test_a_limit_cycle_is_found_with_its_frequency_and_amplitude():
     t = np.arange(8000) / FS
     x = 3.0e-3 * np.sin(2 * np.pi * 25.3 * t + 0.4) + 3e-4 * np.random.default_rng(0).standard_normal(t.size)
     osc = oscillation(x, FS)
-    assert osc.present and osc.frequency_hz == pytest.approx(25.3, abs=0.05)
-    assert osc.amplitude == pytest.approx(3.0e-3, rel=0.02)
-    assert osc.text("mm", 1e3).startswith("25.3 Hz, amplitude 2.9") or osc.text("mm", 1e3).startswith("25.3 Hz, amplitude 3")
+    assert osc.kind == "limit_cycle" and osc.frequency_hz == pytest.approx(25.3, abs=0.05)
+    assert osc.amplitude == pytest.approx(3.0e-3, rel=0.02) and osc.envelope_cv < 0.05
+    assert re.fullmatch(r"limit cycle 25\.3 Hz, amplitude (2\.9\d|3\.0\d?) mm", osc.text("mm", 1e3)), osc.text("mm", 1e3)
 
 
 @pytest.mark.parametrize("name, x", [
     ("silence", np.zeros(8000)),
     ("digitiser noise", np.round(np.random.default_rng(1).standard_normal(8000) * 2) * 3e-4),
-    ("random response, zeta 0.02", _resonance_response(0.02, 25.0, 8000, 2)),
-    ("random response, zeta 0.01", _resonance_response(0.01, 25.0, 8000, 3)),
+    ("random response, zeta 0.05", _resonance_response(0.05, 25.0, 8000, 4)),
     ("two cycles only", np.sin(2 * np.pi * 1.0 * np.arange(4000) / FS)),
 ])
 def test_no_oscillation_rather_than_a_meaningless_amplitude(name, x):
     osc = oscillation(x, FS)
-    assert not osc.present and osc.amplitude is None, (name, osc)
+    assert osc.kind == "none" and osc.amplitude is None and osc.rms is None, (name, osc)
     assert osc.text("mm") == "no oscillation"
+
+
+@pytest.mark.parametrize("zeta, seed", [(0.02, 2), (0.01, 3), (0.005, 1)])
+def test_a_narrow_band_random_response_is_unsteady_with_an_rms_not_an_amplitude(zeta, seed):
+    """The plate's response to turbulence near flutter: a line, but its envelope wanders (Rayleigh, cv ~0.52)."""
+    x = _resonance_response(zeta, 25.0, 8000, seed)
+    osc = oscillation(x, FS)
+    assert osc.kind == "unsteady" and osc.amplitude is None and osc.envelope_cv > 0.25, osc
+    assert osc.frequency_hz == pytest.approx(25.0, abs=1.0)
+    assert osc.rms == pytest.approx(float(np.std(x)), rel=0.35)  # the line holds most of the power
+    assert osc.text("V").startswith("unsteady 2") and "no steady amplitude" in osc.text("V")
 
 
 def test_calibration_factors_are_read_as_the_analysis_writes_them(tmp_path):

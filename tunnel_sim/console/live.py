@@ -174,10 +174,7 @@ class RigFeed:
                 values, unit, label = 1e3 * volts / cal.accelerometer_sensitivity_v_per_mps, "mm/s", "accelerometer: velocity"
             else:
                 values, unit, label = volts, "V", "accelerometer (uncalibrated: give --calibration for m/s)"
-        elif cal is not None:
-            values, unit, label = 1e3 * cal.strain_factor_m_per_v * (volts - cal.strain_baseline_v), "mm", \
-                "strain gauge: tip deflection"
-        elif gauge is not None:
+        elif gauge is not None:  # always strain: the static-load factor does not hold under air load
             values, unit, label = strain_microstrain(volts, gauge.gauge_factor, gauge.bridge_excitation_v,
                                                      gauge.amplifier_gain), "microstrain", "strain gauge: strain"
         else:
@@ -185,11 +182,15 @@ class RigFeed:
         fs = 1.0 / period
         window = values[t >= t[-1] - self.window_s]
         osc = oscillation(window, fs)
+        text = osc.text(unit)
+        if channel == "accelerometer" and cal is not None and osc.kind == "limit_cycle" and osc.amplitude:
+            # the velocity amplitude over 2 pi f: the displacement amplitude at the sensor, mm
+            text += f" ({osc.amplitude / (2.0 * math.pi * osc.frequency_hz):.3g} mm at the sensor)"
         shown = t >= t[-1] - self.plot_s
         step = max(1, int(math.ceil(shown.sum() / PLOT_POINTS)))
         return {"label": label, "unit": unit, "t_s": t[shown][::step].round(5).tolist(),
-                "values": values[shown][::step].tolist(), "oscillation": osc.text(unit),
-                "oscillating": osc.present, "window_s": float(window.size / fs)}
+                "values": values[shown][::step].tolist(), "oscillation": text,
+                "oscillating": osc.present, "oscillation_kind": osc.kind, "window_s": float(window.size / fs)}
 
 
 def _finite(obj: Any) -> Any:

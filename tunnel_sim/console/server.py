@@ -209,6 +209,9 @@ class _Handler(BaseHTTPRequestHandler):
         if not self._gate():
             return
         url = urlsplit(self.path)
+        if url.path == "/favicon.ico":  # no icon: say so without an error in the browser's console
+            self._send(204, b"", "image/x-icon")
+            return
         if url.path in _STATIC:
             name, ctype = _STATIC[url.path]
             text = resources.files("tunnel_sim.console").joinpath("static", name).read_text("utf-8")

@@ -8,12 +8,16 @@ Pure functions (arrays in, numbers out). Physical units:
 - accelerometer: with a calibration file, the velocity ``V / S`` (m/s); without one it stays in volts (the rig
   does not publish its sensitivity: the piston calibration measures it), and the console says so.
 
-:func:`oscillation` decides whether the window holds an oscillation at all before giving an amplitude: a
-record counts as oscillating when one spectral line holds most of its power (a limit cycle is a sine; noise
-spreads its power over every bin) AND the line's envelope is steady (a limit cycle keeps its amplitude; the
-lightly damped random response of the plate to turbulence below flutter is narrow-band too, but its envelope
-wanders, Rayleigh-distributed, with a coefficient of variation near 0.52). Otherwise it says "no oscillation"
-instead of the amplitude of noise.
+:func:`oscillation` decides what the window holds before giving a number, in three classes:
+
+- ``none`` ("no oscillation"): no spectral line in the band holds half of the AC power (silence, noise, the broad
+  random response of a well damped plate) or the line has too few cycles in the window; no amplitude is
+  given, since it would be the amplitude of noise;
+- ``limit_cycle``: a line, and its envelope steady (coefficient of variation at most
+  :data:`MAX_ENVELOPE_CV`, the analysis's LCO criterion, ``analysis.processing.lco``: halfway between a
+  sinusoid's ~0 and the 0.52 of a Rayleigh-distributed envelope): its frequency and amplitude;
+- ``unsteady``: a line whose envelope wanders (the lightly damped random response to turbulence near flutter,
+  or a limit cycle still growing): its frequency and rms, never called an amplitude.
 """
 
 from __future__ import annotations
@@ -32,17 +36,17 @@ from tunnel_sim.rig.instruments import strain_from_quarter_bridge
 __all__ = ["CalibrationFileError", "ConsoleCalibration", "Oscillation", "load_calibration_factors", "oscillation",
            "strain_microstrain"]
 
-LINE_POWER_FRACTION = 0.8
-"""A window oscillates when the +/- :data:`LINE_HALF_WIDTH_BINS` bins around its spectral peak hold at least this
-fraction of its in-band AC power."""
+LINE_POWER_FRACTION = 0.5
+"""A window holds a line when the +/- :data:`LINE_HALF_WIDTH_BINS` bins around its spectral peak in the band hold at
+least this fraction of its AC power (white noise: ~0.04 over 4 s; a sine: ~1)."""
 
 LINE_HALF_WIDTH_BINS = 3
 """Half width of the spectral line, bins (a Hann-windowed sine spreads over +/- 2)."""
 
 MAX_ENVELOPE_CV = 0.25
-"""A window oscillates only if the coefficient of variation of the line's envelope (its band, +/- 20 % of its
+"""A line is a limit cycle when the coefficient of variation of its envelope (its band, +/- 20 % of its
 frequency, as an analytic signal, over the middle 80 % of the window) is at most this (a sine: ~0; a narrow-band
-random response: ~0.5)."""
+random response: ~0.5); the analysis's default ``max_envelope_cv``."""
 
 MAX_CALIBRATION_BYTES = 1 << 20
 
@@ -131,30 +135,42 @@ class Oscillation:
 
     Attributes
     ----------
-    present : bool
-        One spectral line holds at least :data:`LINE_POWER_FRACTION` of the in-band AC power and its envelope
-        varies by at most :data:`MAX_ENVELOPE_CV`.
+    kind : str
+        ``none``, ``limit_cycle`` or ``unsteady`` (module docstring).
     frequency_hz : float or None
-        The line's frequency, Hz (None when not present).
+        The line's frequency, Hz (None for ``none``).
     amplitude : float or None
-        Its amplitude, in the signal's unit (sqrt(2) x the line's rms; None when not present).
+        The limit cycle's amplitude, in the signal's unit (sqrt(2) x the line's rms; only for ``limit_cycle``).
+    rms : float or None
+        The line's rms, in the signal's unit (None for ``none``).
     line_fraction : float
-        The fraction of the power in the line (0 for a constant record).
+        The fraction of the band's power in the line (0 for a constant record).
     envelope_cv : float or None
-        Coefficient of variation of the line's envelope (None when the line test already failed).
+        Coefficient of variation of the line's envelope (None for ``none``).
     """
 
-    present: bool
+    kind: str
     frequency_hz: float | None
     amplitude: float | None
+    rms: float | None
     line_fraction: float
     envelope_cv: float | None = None
 
+    @property
+    def present(self) -> bool:
+        """A line is there (a limit cycle or an unsteady oscillation)."""
+        return self.kind != "none"
+
     def text(self, unit: str, scale: float = 1.0) -> str:
-        """``"25.1 Hz, amplitude 3.20 mm"`` or ``"no oscillation"`` (``scale`` converts to ``unit``)."""
-        if not self.present or self.amplitude is None or self.frequency_hz is None:
-            return "no oscillation"
-        return f"{self.frequency_hz:.1f} Hz, amplitude {self.amplitude * scale:.3g} {unit}"
+        """``"limit cycle 23.9 Hz, amplitude 3.2 mm"``, ``"unsteady 23.1 Hz, rms 0.8 mm (envelope varies 41 %)"`` or
+        ``"no oscillation"`` (``scale`` converts to ``unit``)."""
+        if self.kind == "limit_cycle" and self.amplitude is not None and self.frequency_hz is not None:
+            return f"limit cycle {self.frequency_hz:.1f} Hz, amplitude {self.amplitude * scale:.3g} {unit}"
+        if self.kind == "unsteady" and self.rms is not None and self.frequency_hz is not None:
+            cv = self.envelope_cv if self.envelope_cv is not None and math.isfinite(self.envelope_cv) else 0.0
+            return (f"unsteady {self.frequency_hz:.1f} Hz, rms {self.rms * scale:.3g} {unit} "
+                    f"(envelope varies {100 * cv:.0f} %: no steady amplitude)")
+        return "no oscillation"
 
 
 def oscillation(x: ArrayLike, sample_rate_hz: float, fmin_hz: float = 3.0, fmax_hz: float = 200.0,
@@ -175,23 +191,24 @@ def oscillation(x: ArrayLike, sample_rate_hz: float, fmin_hz: float = 3.0, fmax_
     Returns
     -------
     Oscillation
-        Present when the +/- :data:`LINE_HALF_WIDTH_BINS` bins around the peak of the Hann-windowed spectrum in
-        the band hold at least :data:`LINE_POWER_FRACTION` of the band's power; the amplitude is then
-        ``sqrt(2 sum |X_k|^2 / (n sum w^2))`` over those bins (the sine's amplitude, by Parseval).
+        A line when the +/- :data:`LINE_HALF_WIDTH_BINS` bins around the peak of the Hann-windowed spectrum in
+        the band hold at least :data:`LINE_POWER_FRACTION` of the band's power; its rms is
+        ``sqrt(2 sum |X_k|^2 / (n sum w^2))`` over those bins (Parseval), and a limit cycle's amplitude is
+        sqrt(2) times that.
     """
     v = np.asarray(x, dtype=float)
     n = v.size
     if n < 16 or not np.all(np.isfinite(v)):
-        return Oscillation(False, None, None, 0.0)
+        return Oscillation("none", None, None, None, 0.0)
     v = v - v.mean()
     w = np.hanning(n)
     spec = np.fft.rfft(v * w)
     power = np.abs(spec) ** 2
     f = np.fft.rfftfreq(n, 1.0 / sample_rate_hz)
     band = (f >= fmin_hz) & (f <= min(fmax_hz, 0.5 * sample_rate_hz))
-    total = float(power[band].sum())
+    total = float(power[1:].sum())  # the whole AC power: a line in the band must hold half of it
     if not band.any() or total <= 0.0:
-        return Oscillation(False, None, None, 0.0)
+        return Oscillation("none", None, None, None, 0.0)
     idx = np.flatnonzero(band)
     k = int(idx[np.argmax(power[idx])])
     lo, hi = max(idx[0], k - LINE_HALF_WIDTH_BINS), min(idx[-1], k + LINE_HALF_WIDTH_BINS)
@@ -201,13 +218,13 @@ def oscillation(x: ArrayLike, sample_rate_hz: float, fmin_hz: float = 3.0, fmax_
     f_line = float((power[lo:hi + 1] * f[lo:hi + 1]).sum() / line)
     enough_cycles = f_line * n / sample_rate_hz >= min_cycles
     if fraction < LINE_POWER_FRACTION or not enough_cycles:
-        return Oscillation(False, None, None, fraction)
+        return Oscillation("none", None, None, None, fraction)
     cv = _envelope_cv(v, sample_rate_hz, f_line)
-    if cv > MAX_ENVELOPE_CV:
-        return Oscillation(False, None, None, fraction, cv)
     # Parseval on the one-sided spectrum: a sine of amplitude A has mean square A^2/2
-    mean_square = 2.0 * line / (n * float((w * w).sum()))
-    return Oscillation(True, f_line, math.sqrt(2.0 * mean_square), fraction, cv)
+    rms = math.sqrt(2.0 * line / (n * float((w * w).sum())))
+    if cv > MAX_ENVELOPE_CV:
+        return Oscillation("unsteady", f_line, None, rms, fraction, cv)
+    return Oscillation("limit_cycle", f_line, math.sqrt(2.0) * rms, rms, fraction, cv)
 
 
 def _envelope_cv(v: np.ndarray, sample_rate_hz: float, f_line_hz: float) -> float:
