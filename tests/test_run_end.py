@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -69,6 +70,12 @@ def test_record_until_run_end_stops_when_the_node_ends_the_run(tmp_path):
     states = _states(out, rig)
     assert states and states[-1].estop_latched and "emergency_stop by the operator" in states[-1].estop_cause
     assert not states[0].estop_latched
+    # the reader gives the latch as a column; the alarm event carries the cause
+    st = recording.runs[0].state
+    assert st.estop_latched.dtype == bool and st.estop_latched[-1] and not st.estop_latched[0]
+    assert np.array_equal(st.estop_latched, st.t_s >= 0.5 - 1e-9)
+    alarm = next(e for e in recording.runs[0].events if e.kind == "alarm")
+    assert alarm.payload["latched"] is True and alarm.payload["cause"] == states[-1].estop_cause
 
 
 @pytest.mark.parametrize("tool", ["record", "monitor"])

@@ -240,7 +240,8 @@ class _StateAcc:
 
     def add(self, m) -> None:
         self.rows.append((m.sequence, m.t_s, m.speed_set_mps, m.speed_mps, m.alpha_deg, m.air_density_kg_m3,
-                          m.turbulence_intensity, m.turbulence_length_scale_m, m.run_state, m.segment_id))
+                          m.turbulence_intensity, m.turbulence_length_scale_m, m.run_state, m.segment_id,
+                          float(m.estop_latched)))
 
     def build(self, topic: str, run_id: str) -> StateChannel:
         a = np.array(self.rows, dtype=np.float64)
@@ -250,7 +251,7 @@ class _StateAcc:
         a, seq = a[idx], seq[idx]
         cols = {name: a[:, i + 1] for i, name in enumerate(_STATE_FIELDS)}
         return StateChannel(**cols, run_state=a[:, 8].astype(np.int64), segment_id=a[:, 9].astype(np.int64),
-                            sequence=seq, gaps=gaps_in(topic, run_id, seq, cols["t_s"]))
+                            sequence=seq, gaps=gaps_in(topic, run_id, seq, cols["t_s"]), estop_latched=a[:, 10] != 0.0)
 
 
 def _payload(text: str) -> dict[str, Any]:

@@ -104,6 +104,8 @@ class StateChannel:
     """Tunnel states over a run, one row per message (arrays of shape (n,)).
 
     ``run_state`` holds the :data:`daq.wire.RunState` numbers; :meth:`run_state_names` the names.
+    ``estop_latched`` (bool) is the emergency-stop latch (TunnelState field 14; false in recordings made before
+    it existed).
     """
 
     t_s: np.ndarray
@@ -117,6 +119,7 @@ class StateChannel:
     segment_id: np.ndarray
     sequence: np.ndarray
     gaps: list[Gap]
+    estop_latched: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     def run_state_names(self) -> list[str]:
         return [wire.RunState.name(int(v)) for v in self.run_state]
