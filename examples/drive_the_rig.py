@@ -1,13 +1,14 @@
-"""Drive a running rig from Python: the live calibration, an angle, a speed, the emergency stop and its reset.
+"""Drive a rig from Python: the live calibration, an angle, a speed, the emergency stop and its reset.
 
-Start a node first (another shell)::
+Without ``--connect`` the script starts its own node on a free loopback port (ROM aerodynamics, real time) and
+ends its run at the end; about 25 s::
 
-    tunnel-sim run --model rom                       # real time, listens on tcp/127.0.0.1:7447
-    daq record --until-run-end                       # optional: record it
+    python drive_the_rig.py
 
-then::
+With ``--connect`` it drives a node that is already running (another shell: ``tunnel-sim run --model rom``,
+optionally ``daq record --until-run-end``)::
 
-    python examples/drive_the_rig.py [--connect tcp/127.0.0.1:7447] [--rig default] [--end-run]
+    python drive_the_rig.py --connect tcp/127.0.0.1:7447 [--rig default] [--end-run]
 
 Every step prints the node's answer in one line; a refusal is a :class:`tunnel_sim.client.Refused` naming the
 interlock.
@@ -16,19 +17,52 @@ interlock.
 from __future__ import annotations
 
 import argparse
+import socket
+import threading
 import time
 
 from tunnel_sim.client import Refused, Tunnel
 
 
+def own_node(rig: str):
+    """A node of our own on a free loopback port, real time, ROM aerodynamics: (endpoint, node, thread, session)."""
+    from daq import open_session, zenoh_config
+    from tunnel_sim import RigSimulation, SimConfig, TunnelNode, build_setup
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    session = open_session(zenoh_config(listen=[endpoint]))
+    node = TunnelNode(session, RigSimulation(build_setup(SimConfig()), seed=1, aero_model="rom"), rig=rig)
+    thread = threading.Thread(target=node.run, daemon=True)
+    thread.start()
+    return endpoint, node, thread, session
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the node's Zenoh endpoint")
+    p.add_argument("--connect", default=None, help="a running node's Zenoh endpoint (default: start our own node)")
     p.add_argument("--rig", default="default")
     p.add_argument("--speed", type=float, default=30.0, help="tunnel speed for the demonstration, m/s")
     p.add_argument("--end-run", action="store_true", help="end the run at the end (the node then exits)")
     args = p.parse_args()
+    mine = None
+    if args.connect is None:
+        mine = own_node(args.rig)
+        args.connect, args.end_run = mine[0], True
+    try:
+        drive(args)
+    finally:
+        if mine is not None:
+            _, node, thread, session = mine
+            node.stop_requested.set()  # (the run has ended already unless a step failed)
+            thread.join(30)
+            node.close()
+            session.close()
+    return 0
 
+
+def drive(args: argparse.Namespace) -> None:
     with Tunnel(connect=args.connect, rig=args.rig) as tunnel:
         print("status:", tunnel.status().summary())
         # Live calibration, tunnel off: the piston on the accelerometer, then the static tip load on the gauge.
@@ -59,7 +93,6 @@ def main() -> int:
         print("reset:", tunnel.reset().summary())
         if args.end_run:
             print("end:", tunnel.end_run().summary())
-    return 0
 
 
 if __name__ == "__main__":

@@ -88,29 +88,3 @@ def test_no_node_is_a_no_reply():
         with pytest.raises(NoReply, match="no reply from vwt/nobody/cmd within 1 s"):
             tunnel.status()
 
-
-def test_the_example_script_drives_a_real_node(base_setup):
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    repo = Path(__file__).resolve().parents[1]
-    ep, rig = free_tcp_endpoint(), "example"
-    node = NodeThread(base_setup, _interlock_cfg(brake_mps2=30.0), ep, rig, fast=False)
-    watcher = client_session(ep)
-    Collector(watcher, rig)
-    node.start()
-    try:
-        r = subprocess.run([sys.executable, str(repo / "examples" / "drive_the_rig.py"), "--connect", ep, "--rig", rig,
-                            "--speed", "15", "--end-run"], cwd=repo, capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, r.stderr
-        lines = r.stdout.splitlines()
-        assert lines[1].startswith("piston: calibrating") and "fixture piston" in lines[1]
-        assert lines[3].startswith("static load: calibrating") and "fixture static_load" in lines[3]
-        assert "refused by interlock alpha_speed: refused: set_alpha: interlock alpha_speed" in r.stdout
-        assert "refused by interlock emergency_stop" in r.stdout and "E-STOP LATCHED" in r.stdout
-        assert lines[-1].startswith("end: stopped") and "run ended" in lines[-1]
-        node.join()
-    finally:
-        node.close()
-        watcher.close()

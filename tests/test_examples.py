@@ -79,3 +79,16 @@ def test_campaign_from_python(tmp_path):
     assert "alpha 0 deg: measured onset" in out and "failed" not in out  # the theory step too
     assert (tmp_path / "campaign-out" / "report" / "report.md").exists()
     assert "intensity = 0.002" in (tmp_path / "campaign-out" / "config.toml").read_text()
+
+
+def test_drive_the_rig(tmp_path):
+    """Its own node (real time, ROM): the calibrations, the angle interlock, the latched e-stop, reset, run end."""
+    out = _run("drive_the_rig.py", tmp_path, timeout_s=180.0)
+    lines = out.splitlines()
+    assert lines[0].startswith("status: idle, fan 0.0 m/s (set 0)")
+    assert lines[1].startswith("piston: calibrating") and "fixture piston" in lines[1]
+    assert lines[3].startswith("static load: calibrating") and "fixture static_load" in lines[3]
+    assert "refused by interlock alpha_speed: refused: set_alpha: interlock alpha_speed" in out
+    assert "refused by interlock emergency_stop" in out and "E-STOP LATCHED" in out
+    assert any(line.startswith("reset: stopped, fan 0.0 m/s (set 0)") for line in lines)
+    assert lines[-1].startswith("end: stopped") and "run ended" in lines[-1]
