@@ -69,6 +69,8 @@ if _TYPE_CHECKING:
     from tunnel_sim.campaign.plan import CampaignPlan, QUICK_PLAN, PAPER_PLAN
     from tunnel_sim.campaign.options import CampaignOptions, CampaignResult, CampaignError
     from tunnel_sim.campaign.runner import run_campaign
+    from tunnel_sim.client.state import RigState
+    from tunnel_sim.client.tunnel import NoReply, Refused, Tunnel
 
 _PUBLIC_MODULE_OF = {
     "SimConfig": "config",
@@ -96,6 +98,10 @@ _PUBLIC_MODULE_OF = {
     "CampaignResult": "campaign.options",
     "CampaignError": "campaign.options",
     "run_campaign": "campaign.runner",
+    "Tunnel": "client.tunnel",
+    "RigState": "client.state",
+    "Refused": "client.tunnel",
+    "NoReply": "client.tunnel",
 }
 
 __all__ = [
@@ -124,6 +130,10 @@ __all__ = [
     "CampaignResult",
     "CampaignError",
     "run_campaign",
+    "Tunnel",
+    "RigState",
+    "Refused",
+    "NoReply",
 ]
 
 
