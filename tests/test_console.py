@@ -283,3 +283,28 @@ def test_with_tls_and_a_login_off_loopback_it_serves_and_warns(tmp_path):
         proc.terminate()
         _, err = proc.communicate(timeout=30)
     assert f"WARNING: listening on {host}, beyond this host" in err
+
+
+def test_the_command_line_listens_on_loopback_by_default_and_prints_its_address():
+    proc = subprocess.Popen([sys.executable, "-m", "tunnel_sim.cli", "console", "--port", "0", "--connect",
+                             free_tcp_endpoint(), "--duration", "30"], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        m = re.fullmatch(r"tunnel-sim console: http://127\.0\.0\.1:(\d+)/ \(rig default\)\n", line)
+        assert m, line
+        port = int(m.group(1))
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        conn.request("GET", "/")
+        assert conn.getresponse().status == 200
+        conn.close()
+        other = _off_loopback_address()
+        if other is not None:  # not reachable from beyond this host
+            import socket
+
+            with pytest.raises(OSError):
+                socket.create_connection((other, port), timeout=2).close()
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=30)
+    assert "WARNING" not in err

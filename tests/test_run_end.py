@@ -78,6 +78,26 @@ def test_record_until_run_end_stops_when_the_node_ends_the_run(tmp_path):
     assert alarm.payload["latched"] is True and alarm.payload["cause"] == states[-1].estop_cause
 
 
+def test_monitor_until_run_end_stops_when_the_node_ends_the_run(tmp_path):
+    ep, rig = free_tcp_endpoint(), "endmon"
+    out = tmp_path / "live.rrd"
+    mon = subprocess.Popen([PY, "-m", "daq.cli", "monitor", "--until-run-end", "--rig", rig, "--zenoh-connect", ep,
+                            "--save", str(out), "--json"], cwd=REPO, env=ENV, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    node = _node(ep, rig, "--fast", "--duration", "1.0", "--speed", "10")
+    try:
+        mon_out, mon_err = mon.communicate(timeout=120)
+        assert mon.returncode == 0, mon_err
+        node.communicate(timeout=60)
+    finally:
+        _stop(mon, node)
+    runs = json.loads(mon_out)["runs"]
+    assert len(runs) == 1 and runs[0]["ended"] and runs[0]["end_reason"] == "run_end"
+    import rerun as rr
+
+    assert rr.chunk.RrdReader(str(out)).stream().collect() is not None
+
+
 @pytest.mark.parametrize("tool", ["record", "monitor"])
 def test_until_run_end_stops_after_the_stated_timeout_when_the_node_dies(tmp_path, tool):
     ep, rig = free_tcp_endpoint(), f"dead{tool}"
