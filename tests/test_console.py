@@ -308,3 +308,16 @@ def test_the_command_line_listens_on_loopback_by_default_and_prints_its_address(
         proc.terminate()
         _, err = proc.communicate(timeout=30)
     assert "WARNING" not in err
+
+
+def test_the_monitor_gives_an_lco_amplitude_only_for_a_limit_cycle():
+    """``daq monitor``'s live spectrum, by the analysis's own criterion: a sine's amplitude, else "no oscillation"."""
+    from viewer.monitor.spectrum import live_spectrum
+
+    t = np.arange(8000) / FS
+    sine = live_spectrum(0.5 * np.sin(2 * np.pi * 24.0 * t) + 0.01 * np.random.default_rng(0).standard_normal(t.size), FS)
+    assert sine.lco_amplitude_v == pytest.approx(0.5, rel=0.05) and sine.oscillation.startswith("LCO amplitude 0.5")
+    for x in (np.zeros(t.size), 0.01 * np.random.default_rng(1).standard_normal(t.size),
+              _resonance_response(0.01, 24.0, t.size, 3)):
+        sp = live_spectrum(x, FS)
+        assert sp.lco_amplitude_v is None and sp.oscillation == "no oscillation", sp.envelope_cv

@@ -151,7 +151,7 @@ class MonitorRun:
                 + (f"; latency median {1e3 * lat['median_s']:.0f} ms, max {1e3 * lat['max_s']:.0f} ms"
                    if lat["median_s"] is not None else "")
                 + (f"; dominant {sp.dominant_hz:.2f} Hz" if sp else "")
-                + (f", LCO amplitude {sp.lco_amplitude_v:.3g} V" if sp and sp.lco_amplitude_v is not None else "")
+                + (f", {sp.oscillation}" if sp else "")
                 + (f"; {len(s.gaps)} gap(s)" if s.gaps else "")
                 + (f"; {self.frames_skipped} plate frames skipped (behind)" if self.frames_skipped else ""))
 
