@@ -149,7 +149,7 @@ class ConsoleServer:
         except TypeError as exc:  # a parameter name that is not an identifier
             return 400, {"ok": False, "error": f"invalid: {exc}"}
         return 200, {"ok": True, "summary": f"accepted {body['action']}: {state.summary()}",
-                     "state": {**{k: v for k, v in state.__dict__.items() if k != "extra"}}}
+                     "state": {k: v for k, v in state.__dict__.items() if k != "extra"}}
 
 
 class _Handler(BaseHTTPRequestHandler):
