@@ -157,7 +157,9 @@ def test_angle_interlock_and_the_mount_slew(base_setup):
         # while the mount turned the fan was held at the interlock's speed; afterwards it reached the set point
         turning = (a < 2.0) & (t < t_in_place)
         assert u[turning].max() <= limit + 1e-9 and u[turning].max() == pytest.approx(limit)
-        assert u.max() == pytest.approx(30.0)
+        # (the truth's speed: one state per block may miss the short stretch at 30 m/s before set_speed 8 acts)
+        u_truth = np.concatenate([np.asarray(x.speed_mps) for x in col.decoded(wire.truth_key(rig))])
+        assert u_truth.max() == pytest.approx(30.0)
         commands = [json.loads(e.payload_json) for e in col.events() if e.kind == wire.EventKind.COMMAND]
         assert [c["action"] for c in commands if c["ok"]][:3] == ["set_alpha", "set_speed", "start"]
         assert [c["action"] for c in commands if not c["ok"]] == ["set_alpha"]
