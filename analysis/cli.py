@@ -379,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
     p.set_defaults(func=cmd_flutter)
     p = sub.add_parser("predict-flutter", help="flutter speed predicted from subcritical dwells (identified modes, "
-                       "Zimmerman-Weissenburger, damping extrapolation, ARMA/Jury, envelope test), 90 % intervals")
+                       "Zimmerman-Weissenburger, damping extrapolation, ARMA/Jury, envelope test), 90 %% intervals")
     p.add_argument("file", metavar="FILE", help="MCAP recording of the DAQ")
     _rig_option(p)
     p.add_argument("--calibration", required=True, metavar="CAL.json", help="calibration file from 'analysis calibrate'")
