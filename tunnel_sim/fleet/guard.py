@@ -1,0 +1,56 @@
+"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID -- COMMAND...``.
+
+The member (``tunnel-sim campaign``, its tunnel node, its DAQ, its analysis processes) runs in a session of its
+own, so that a signal to the fleet or its worker never reaches it half-way and so that it can be ended as one
+process group. This guard is the group's leader: it starts COMMAND in its group and waits for it; when the
+process that started it (the Dask worker, ``--parent``) is gone -- killed with SIGKILL, say, when nothing can
+clean up after it -- or when the guard is sent SIGTERM, SIGINT or SIGHUP, it kills the whole group, itself
+included. Its exit status is COMMAND's (or 128 + the signal that ended it).
+
+Kept to the standard library and quick to start: it is on every member's path.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+POLL_S = 0.25
+"""How often the guard looks for its parent, s."""
+
+
+def _kill_group() -> None:
+    os.killpg(os.getpgrp(), signal.SIGKILL)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if len(argv) < 4 or argv[0] != "--parent" or argv[2] != "--":
+        print("usage: python -m tunnel_sim.fleet.guard --parent PID -- COMMAND...", file=sys.stderr)
+        return 2
+    try:
+        parent = int(argv[1])
+    except ValueError:
+        print(f"tunnel_sim.fleet.guard: --parent {argv[1]!r} is not a process id", file=sys.stderr)
+        return 2
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        signal.signal(sig, lambda *_: _kill_group())
+    child = subprocess.Popen(argv[3:])
+    while True:
+        try:
+            code = child.wait(timeout=POLL_S)
+            return code if code >= 0 else 128 - code
+        except subprocess.TimeoutExpired:
+            pass
+        if os.getppid() != parent:  # the worker is gone: nobody will end this member but us
+            print("tunnel_sim.fleet.guard: the worker that started this member is gone; ending the member",
+                  file=sys.stderr, flush=True)
+            _kill_group()
+            time.sleep(1.0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,185 @@
+"""One member on a worker: a ``tunnel-sim campaign`` in a session of its own, on its own Zenoh endpoint.
+
+:func:`run_member` is what the fleet submits to Dask (module-level, arguments and result plain dicts, so that
+any worker that has the package can run it). It
+
+1. empties the member's folder (whatever an earlier, unfinished or untrusted run left) and writes its
+   configuration (``config.toml``);
+2. starts ``tunnel-sim campaign --out FOLDER --seed N --config config.toml --listen EP ...`` behind the group
+   guard (:mod:`tunnel_sim.fleet.guard`) with ``start_new_session=True``: the member and everything it starts
+   (tunnel node, DAQ, analysis) is one process group, which the guard ends if the worker dies;
+   EP is a Unix socket of its own (``unixsock-stream/...``) or a free loopback port; scouting is off in every
+   session (:mod:`daq.wire.session`), so two members on one host never exchange a sample;
+3. waits for it, looking every second for the fleet's cancel event (Ctrl-C of the fleet) and the member's
+   wall-clock limit: on either, the whole group is killed;
+4. on success reads the results and writes ``member.json`` and then ``manifest.json`` (sha256 of every file),
+   which ``--resume`` verifies.
+
+A run the worker's death interrupted is started again by the scheduler; the attempts are counted in
+``<fleet>/.attempts/<member>.json`` (per fleet invocation), and a third start (the worker died twice) returns
+a failure instead of running again, whatever the scheduler's ``allowed-failures``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from daq.wire import strict_json
+from tunnel_sim.fleet.manifest import write_json_atomic, write_manifest
+from tunnel_sim.fleet.results import first_failure, member_results
+
+__all__ = ["run_member", "member_identity", "MAX_ATTEMPTS", "free_endpoint"]
+
+MAX_ATTEMPTS = 2
+"""Starts of a member in one fleet run: the first, and one more after its worker died."""
+
+_OK_CODES = (0, 3)
+"""``tunnel-sim campaign`` exit codes of a member that completed (3: only the optional .rrd failed)."""
+
+
+def member_identity(task: dict[str, Any]) -> dict[str, Any]:
+    """What a completed member folder must have been made from (checked by ``--resume``)."""
+    return {"name": task["name"], "seed": task["seed"], "overrides": task["overrides"],
+            "config_sha256": task["config_sha256"], "campaign_args": task["campaign_args"]}
+
+
+def free_endpoint(kind: str) -> tuple[str, Path | None]:
+    """A Zenoh endpoint of its own for one member: ``(endpoint, folder to remove afterwards or None)``.
+
+    ``unix``: a socket in a new private folder under the system's temporary directory (short: a socket path is
+    limited to about 100 bytes, and a member's folder may be deep). ``tcp``: a loopback port free now.
+    """
+    if kind == "unix":
+        folder = Path(tempfile.mkdtemp(prefix="tsfleet-"))
+        return f"unixsock-stream/{folder / 'zenoh.sock'}", folder
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}", None
+
+
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _cancelled(event_name: str | None) -> bool:
+    if not event_name:
+        return False
+    try:
+        from distributed import Event
+
+        return bool(Event(event_name).is_set())
+    except Exception:  # the scheduler is gone, or this is not a worker: nothing asks us to stop
+        return False
+
+
+def _count_attempt(fleet_dir: Path, name: str, token: str) -> int:
+    folder = fleet_dir / ".attempts"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{name}.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        n = int(doc["count"]) + 1 if doc.get("token") == token else 1
+    except (OSError, ValueError, KeyError, TypeError):
+        n = 1
+    write_json_atomic(path, {"token": token, "count": n})
+    return n
+
+
+def _prepare(folder: Path) -> None:
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+
+
+def run_member(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one member (see the module docstring); returns its outcome as a plain dict.
+
+    Parameters
+    ----------
+    task : dict
+        ``name``, ``seed``, ``overrides``, ``config_toml``, ``config_sha256``, ``campaign_args`` (list of str),
+        ``directory`` (absolute member folder), ``fleet_dir``, ``endpoint`` (``unix`` or ``tcp``),
+        ``timeout_s``, ``token`` (this fleet run), ``cancel_event`` (name of a Dask event, or None),
+        ``python`` (interpreter to use, or None for this one's).
+
+    Returns
+    -------
+    dict
+        ``status`` (``complete``, ``failed``, ``cancelled``), ``reason``, ``wall_time_s``, ``attempt``,
+        ``host``, ``exit_code``, ``results`` (per angle, see :mod:`tunnel_sim.fleet.results`).
+    """
+    t0 = time.perf_counter()
+    folder = Path(task["directory"])
+    out: dict[str, Any] = {"status": "failed", "reason": "", "wall_time_s": 0.0, "host": socket.gethostname(),
+                           "exit_code": None, "results": []}
+    attempt = _count_attempt(Path(task["fleet_dir"]), task["name"], task["token"])
+    out["attempt"] = attempt
+    if attempt > MAX_ATTEMPTS:
+        out["reason"] = f"its worker died during each of {MAX_ATTEMPTS} attempts"
+        return out
+    _prepare(folder)
+    (folder / "config.toml").write_text(task["config_toml"], encoding="utf-8")
+    endpoint, sock_dir = free_endpoint(task.get("endpoint", "unix"))
+    python = task.get("python") or sys.executable
+    campaign = [python, "-m", "tunnel_sim.cli", "campaign", "--out", str(folder), "--seed", str(task["seed"]),
+                "--config", str(folder / "config.toml"), "--listen", endpoint] + list(task["campaign_args"])
+    cmd = [python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid()), "--"] + campaign
+    log_path = folder / "member.log"
+    deadline = time.monotonic() + float(task.get("timeout_s", 3600.0))
+    try:
+        with log_path.open("w", encoding="utf-8") as log:
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    start_new_session=True, cwd=str(folder))
+            try:
+                last_look = 0.0
+                while True:
+                    try:
+                        code = proc.wait(timeout=0.25)
+                        break
+                    except subprocess.TimeoutExpired:
+                        pass
+                    now = time.monotonic()
+                    if now > deadline:
+                        out["reason"] = f"did not finish within {float(task.get('timeout_s', 3600.0)):g} s of wall time"
+                        _kill_group(proc.pid)
+                        proc.wait()
+                        return out
+                    if now - last_look > 1.0:
+                        last_look = now
+                        if _cancelled(task.get("cancel_event")):
+                            out["status"], out["reason"] = "cancelled", "the fleet was stopped"
+                            _kill_group(proc.pid)
+                            proc.wait()
+                            return out
+            finally:
+                _kill_group(proc.pid)  # whatever of the member still runs (normally nothing)
+        out["exit_code"] = code
+        if code not in _OK_CODES:
+            out["reason"] = f"tunnel-sim campaign exit {code}: {first_failure(log_path)}"
+            return out
+        out["results"] = member_results(folder)
+        out["status"] = "complete"
+        out["wall_time_s"] = time.perf_counter() - t0
+        record = {"name": task["name"], "seed": task["seed"], "overrides": task["overrides"],
+                  "endpoint": endpoint, "command": campaign, **{k: out[k] for k in ("wall_time_s", "exit_code",
+                                                                                   "results", "host")}}
+        (folder / "member.json").write_text(strict_json.dumps(record, indent=1), encoding="utf-8")
+        write_manifest(folder, member_identity(task))
+        return out
+    finally:
+        out["wall_time_s"] = time.perf_counter() - t0
+        if sock_dir is not None:
+            shutil.rmtree(sock_dir, ignore_errors=True)
