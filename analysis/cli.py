@@ -24,6 +24,8 @@ Commands (JSON keys fixed; scripts read them)::
     analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR [--flutter-json ONSET.json]
         (--flutter-json: also the onset document of ``analysis flutter --json``, from the same dwell
         analysis, written before the figures)
+    analysis fleet DIR [--out DIR2]
+        (a fleet of ``tunnel-sim fleet``: reads DIR/fleet.json only; writes fleet.md, fleet_analysis.json, figures)
 
 FILE is an MCAP recording of the DAQ (its numbered segments are read too); every run in it is analysed. Only
 the instrument channels, the tunnel state, the events and the run description are read, never the truth
@@ -330,6 +332,15 @@ def cmd_predict_flutter(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fleet(args: argparse.Namespace) -> int:
+    from analysis.fleet import write_fleet_report
+
+    out = Path(args.out) if args.out else Path(args.dir) / "report"
+    page = write_fleet_report(args.dir, out)
+    print(f"fleet report written to {page}")
+    return 0
+
+
 def _rig_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", default=None, metavar="NAME", help="analyse only this rig's runs (default: every run)")
 
@@ -412,6 +423,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="dwell settling time for the dwell column, s (default 5, as the analysis)")
     _rig_option(p)
     p.set_defaults(func=cmd_export)
+    p = sub.add_parser("fleet", help="a fleet's distributions, sensitivities and interval coverage (fleet.json)")
+    p.add_argument("dir", metavar="DIR", help="the folder of `tunnel-sim fleet` (or its fleet.json)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output directory (default DIR/report)")
+    p.set_defaults(func=cmd_fleet)
     return parser
 
 
