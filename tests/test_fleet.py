@@ -437,3 +437,38 @@ def test_a_fleet_file_is_strict_json(local_fleet):
 def test_config_error_type_is_the_config_modules(tmp_path):
     with pytest.raises(ConfigError, match="structure.modal_damping"):
         members_of(_spec(vary={"structure.modal_damping": (2.0,)}), load_config(None))
+
+
+@pytest.mark.e2e
+def test_a_failing_member_is_marked_with_its_reason_and_the_command_exits_1(tmp_path, capsys):
+    """--campaign-arg passes a flag to every member as is; one the campaign refuses fails each member, with
+    the campaign's own one-line error as the reason."""
+    out = tmp_path / "bad"
+    code = tunnel_sim_main(["fleet", "--seeds", "1", "--workers", "1", "--no-model-flutter", "--out", str(out),
+                            "--campaign-arg=--no-such-flag"] + SHORT)
+    assert code == 1
+    (m,) = json.loads((out / "fleet.json").read_text())["members"]
+    assert m["status"] == "failed" and m["attempts"] == 1
+    assert m["reason"].startswith("tunnel-sim campaign exit 2:") and "--no-such-flag" in m["reason"], m["reason"]
+    assert not (out / m["directory"] / "manifest.json").exists()
+
+
+def test_member_results_carry_predictions_when_the_analysis_made_them(tmp_path):
+    from tunnel_sim.fleet.results import member_results
+
+    summary = {"summary": [{"rig": "default", "alpha_deg": 0.0, "onset_speed_mps": 46.0, "onset_frequency_hz": 24.0},
+                           {"rig": "default", "alpha_deg": 2.0, "onset_speed_mps": None, "onset_frequency_hz": None}]}
+    onset = {"angles": [{"alpha_deg": 0.0, "predictions": [
+        {"method": "zimmerman_weissenburger", "flutter_speed_mps": 44.5, "interval_90_mps": [43.0, 46.1],
+         "lower_bound_90_mps": 43.4, "dwells_used": 4},
+        {"method": "arma_jury", "flutter_speed_mps": None, "interval_90_mps": None, "lower_bound_90_mps": 40.0}]}]}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    (tmp_path / "flutter.json").write_text(json.dumps(onset))
+    a0, a2 = member_results(tmp_path)
+    assert a0["onset_speed_mps"] == 46.0 and a2["onset_speed_mps"] is None
+    assert a0["predictions"] == [
+        {"method": "zimmerman_weissenburger", "flutter_speed_mps": 44.5, "interval_90_mps": [43.0, 46.1],
+         "lower_bound_90_mps": 43.4},
+        {"method": "arma_jury", "flutter_speed_mps": None, "interval_90_mps": None, "lower_bound_90_mps": 40.0}]
+    assert "predictions" not in a2  # no prediction there: the key is omitted, not made up
+    assert member_results(tmp_path / "nowhere") == []

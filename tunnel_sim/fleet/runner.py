@@ -352,7 +352,7 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
                 last_line, last_print = line, now
             if progress is not None:
                 progress(counts, eta)
-            time.sleep(0.5)
+            _wait_any(list(futures) + list(flutter_futures), 0.5)
     except KeyboardInterrupt:
         result.interrupted = True
         _interrupt(client, cluster, event, futures, flutter_futures, entries, log)
@@ -419,6 +419,20 @@ def _interrupt(client, cluster: _Cluster, event: str, futures: dict, flutter_fut
         pass
     for name in futures.values():
         entries[name].update(status="cancelled", reason="the fleet was stopped")
+
+
+def _wait_any(futures: list, timeout_s: float) -> None:
+    """Return as soon as one of ``futures`` is done, or after ``timeout_s``."""
+    if not futures:
+        return
+    from distributed import wait
+
+    try:
+        wait(futures, timeout=timeout_s, return_when="FIRST_COMPLETED")
+    except TimeoutError:
+        pass
+    except Exception:  # a cancelled future (its outcome is read by the caller): do not spin
+        time.sleep(timeout_s)
 
 
 def _started(fleet_dir: Path, name: str, token: str) -> bool:

@@ -1,0 +1,97 @@
+"""A fleet's scaling and its own overhead, measured in one run.
+
+Four equal members (ROM, one angle, the same plan, seeds 1-4) are flown
+
+1. one after another as plain ``tunnel-sim campaign`` processes (the baseline: what a shell loop does);
+2. as a fleet on a LocalCluster of one worker;
+3. as a fleet on a LocalCluster of two workers;
+
+then ``analysis fleet`` reports on the last. Printed: the wall times, scaling from 1 to 2 workers as a fraction
+of ideal (``T1 / (2 T2)``; issue target >= 0.85), and the fleet's own overhead -- cluster start and close,
+scheduling, fleet.json, the model's flutter speed, the report -- as a fraction of the members' time (issue
+target <= 5 %), with the breakdown. The machine has two cores shared with whatever else runs: the load average
+is printed beside the numbers.
+
+Run: ``python -m benchmarks.bench_fleet [--dwell 12] [--speeds 44:50:2]`` from the repository root.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from tunnel_sim.campaign.plan import CampaignPlan
+from tunnel_sim.config_toml import dump_toml, load_config
+from tunnel_sim.fleet import FleetOptions, FleetSpec, run_fleet
+
+
+def _speeds(text: str) -> tuple[float, ...]:
+    lo, hi, step = (float(x) for x in text.split(":"))
+    n = int(round((hi - lo) / step)) + 1
+    return tuple(lo + i * step for i in range(n))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dwell", type=float, default=12.0)
+    ap.add_argument("--speeds", default="44:50:2")
+    ap.add_argument("--members", type=int, default=4)
+    args = ap.parse_args()
+    base = load_config(None)
+    plan = CampaignPlan(alphas_deg=(0.0,), speeds_mps=_speeds(args.speeds), dwell_s=args.dwell)
+    seeds = tuple(range(1, args.members + 1))
+    spec = FleetSpec(seeds=seeds, plan=plan, model="rom", base_config_toml=dump_toml(base), theory=False,
+                     replay=False)
+    print(f"bench_fleet: {len(seeds)} members, ROM, alpha 0, {len(plan.speeds_mps)} speeds x {plan.dwell_s:g} s "
+          f"dwell; load average at start {os.getloadavg()[0]:.2f}")
+    with tempfile.TemporaryDirectory(prefix="bench-fleet-") as tmp:
+        tmp_path = Path(tmp)
+        # warm the caches (ROM, numba) once, outside every measurement
+        subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(tmp_path / "warm"),
+                        "--seed", "99"] + spec.campaign_arguments(), capture_output=True, check=True)
+        t0 = time.perf_counter()
+        for s in seeds:
+            subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(tmp_path / f"plain{s}"),
+                            "--seed", str(s)] + spec.campaign_arguments(), capture_output=True, check=True)
+        t_plain = time.perf_counter() - t0
+        runs = {}
+        for n in (1, 2):
+            out = tmp_path / f"fleet{n}"
+            t0 = time.perf_counter()
+            res = run_fleet(spec, base, FleetOptions(out_dir=out, workers=n), log=lambda m: None)
+            wall = time.perf_counter() - t0
+            assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
+            runs[n] = (wall, res)
+        from analysis.fleet import write_fleet_report
+
+        t0 = time.perf_counter()
+        write_fleet_report(tmp_path / "fleet2", tmp_path / "fleet2" / "report")
+        t_report = time.perf_counter() - t0
+        doc1 = json.loads((tmp_path / "fleet1" / "fleet.json").read_text())
+    (t1, r1), (t2, _) = runs[1], runs[2]
+    members_sum_1 = r1.timings_s["members_sum"]
+    print(f"  plain campaigns one after another   {t_plain:7.1f} s")
+    for n, (wall, res) in runs.items():
+        t = res.timings_s
+        print(f"  fleet, {n} worker(s)                 {wall:7.1f} s  (cluster start {t['cluster_start']:.1f} s, "
+              f"members {t['members']:.1f} s wall / {t['members_sum']:.1f} s summed, close {t['cluster_close']:.1f} s)")
+    print(f"  analysis fleet (report)             {t_report:7.1f} s")
+    print(f"  model flutter speed (per config)    {doc1['model_flutter'][0]['flutter_speed_mps']:.3f} m/s")
+    scaling = t1 / (2.0 * t2)
+    print(f"scaling 1 -> 2 workers: T1 / (2 T2) = {scaling:.2f} of ideal (target >= 0.85)")
+    overhead_1 = (t1 + t_report - members_sum_1) / members_sum_1
+    print(f"fleet overhead, 1 worker: (fleet + report - members' time) / members' time = {overhead_1 * 100:.1f} % "
+          f"(target <= 5 %)")
+    print(f"fleet, 1 worker / plain campaigns one after another = {t1 / t_plain:.2f}")
+    print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
