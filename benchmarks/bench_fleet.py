@@ -42,6 +42,8 @@ def main() -> None:
     ap.add_argument("--dwell", type=float, default=12.0)
     ap.add_argument("--speeds", default="44:50:2")
     ap.add_argument("--members", type=int, default=4)
+    ap.add_argument("--paper", action="store_true",
+                    help="also time `tunnel-sim campaign --paper --no-replay` alone and with --workers 2 (minutes)")
     args = ap.parse_args()
     base = load_config(None)
     plan = CampaignPlan(alphas_deg=(0.0,), speeds_mps=_speeds(args.speeds), dwell_s=args.dwell)
@@ -91,6 +93,26 @@ def main() -> None:
     print(f"fleet, 1 worker / plain campaigns one after another = {t1 / t_plain:.2f}")
     print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}")
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
+    if args.paper:
+        _paper()
+
+
+def _paper() -> None:
+    """``tunnel-sim campaign --paper`` end to end, one campaign against its angles on two workers."""
+    walls = {}
+    with tempfile.TemporaryDirectory(prefix="bench-fleet-paper-") as tmp:
+        for label, extra in (("one campaign", []), ("--workers 2", ["--workers", "2"])):
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--paper", "--no-replay",
+                                   "--out", str(Path(tmp) / label.replace(" ", "_"))] + extra,
+                                  capture_output=True, text=True)
+            walls[label] = time.perf_counter() - t0
+            timings = [ln.strip() for ln in proc.stdout.splitlines() if "timings:" in ln]
+            print(f"  campaign --paper, {label:<14} {walls[label]:7.1f} s (exit {proc.returncode}) "
+                  f"{timings[0] if timings else ''}")
+    ratio = walls["--workers 2"] / walls["one campaign"]
+    print(f"campaign --paper --workers 2 / one campaign = {ratio:.2f} (target <= 0.6); "
+          f"load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

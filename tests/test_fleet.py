@@ -472,3 +472,48 @@ def test_member_results_carry_predictions_when_the_analysis_made_them(tmp_path):
         {"method": "arma_jury", "flutter_speed_mps": None, "interval_90_mps": None, "lower_bound_90_mps": 40.0}]
     assert "predictions" not in a2  # no prediction there: the key is omitted, not made up
     assert member_results(tmp_path / "nowhere") == []
+
+
+# ----------------------------------------------------------------------------- one campaign on several workers
+
+
+@pytest.mark.e2e
+def test_a_campaign_on_two_workers_flies_its_angles_as_members_and_merges_them(tmp_path):
+    """``tunnel-sim campaign --workers 2``: one member per angle; the merged folder has the theory of both angles
+    (the model's own flutter speed, computed here independently), one calibration, one report over both
+    recordings and the onset of each angle; each angle's recording is that of a plain one-angle campaign with
+    the same seed, byte for byte in its data."""
+    out = tmp_path / "split"
+    proc = subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--workers", "2", "--out", str(out),
+                           "--model", "rom", "--alphas", "0,2", "--speeds", "44:50:2", "--dwell", "12",
+                           "--no-replay"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["alpha_deg"] for r in summary["summary"]] == [0.0, 2.0]
+    assert {s["name"]: s["status"] for s in summary["steps"]} == {
+        "theory": "ok", "calibrate:default": "ok", "flutter:default": "ok", "report:default": "ok"}
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.aeroelastic.solvers.theory import flutter_record
+
+    cfg = load_config(None)
+    setup = build_setup(cfg)
+    for row in summary["summary"]:
+        truth = flutter_record(setup, row["alpha_deg"], "zero", cfg.structure.modal_damping, "rom", (5.0, 150.0),
+                               max_frequency_hz=60.0).flutter_speed_mps
+        assert row["theory_zero_mps"] == pytest.approx(truth, abs=1e-6)
+        assert row["onset_speed_mps"] is not None
+    onset = json.loads((out / "flutter.json").read_text())
+    assert [a["alpha_deg"] for a in onset["angles"]] == [0.0, 2.0]
+    assert (out / "report" / "report.md").exists() and (out / "calibration.json").exists()
+    # the 2 deg member is the plain campaign at 2 deg with the same seed
+    plain = tmp_path / "plain2"
+    subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(plain), "--model", "rom",
+                    "--alphas", "2", "--speeds", "44:50:2", "--dwell", "12", "--no-replay", "--no-theory"],
+                   capture_output=True, check=True, timeout=600)
+    assert _data(out / "recording_alpha2.mcap") == _data(plain / "recording.mcap")
+    assert not _fleet_processes(out)
+    # an output folder that holds a campaign is refused without --force
+    again = subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--workers", "1", "--out", str(out),
+                            "--model", "rom", "--alphas", "0", "--no-replay"], capture_output=True, text=True,
+                           timeout=120)
+    assert again.returncode == 1 and "holds a campaign" in again.stderr

@@ -43,6 +43,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="output directory (default: a new recordings/<YYYY-MM-DD>_<rig>_campaign-seed<N>/, "
                         "suffixed _2, _3... rather than reusing one)")
     p.add_argument("--force", action="store_true", help="overwrite a previous campaign's recording in --out")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="fly the angles as members on a local Dask cluster of N workers and merge them into "
+                            "--out (tunnel_sim.fleet.split_campaign); the theory runs on the cluster too")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                       help="the same on an existing Dask scheduler (--out on a file system its workers see)")
     p.set_defaults(func=run)
 
 
@@ -88,8 +94,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"campaign: {len(plan.alphas_deg)} angle(s) x {len(plan.speeds_mps)} speed(s) = {n_dwells} dwells of "
           f"{plan.dwell_s:g} s, {plan.duration_s:.0f} s simulated, {args.model} aerodynamics, "
           f"{'real-time' if args.realtime else 'fast'} clock", file=sys.stderr)
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise SystemExit(f"tunnel-sim campaign: --workers must be between 1 and 1024, got {args.workers}")
     try:
-        res = run_campaign(opts, log=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.workers is not None or args.scheduler is not None:
+            from tunnel_sim.fleet.split_campaign import run_split_campaign
+
+            res = run_split_campaign(opts, args.workers, args.scheduler,
+                                     log=lambda m: print(m, file=sys.stderr, flush=True))
+        else:
+            res = run_campaign(opts, log=lambda m: print(m, file=sys.stderr, flush=True))
     except CampaignError as exc:
         print(f"tunnel-sim campaign: {exc}", file=sys.stderr)
         return 1

@@ -82,6 +82,8 @@ class FleetResult:
     doc: dict[str, Any]
     interrupted: bool = False
     timings_s: dict[str, float] = field(default_factory=dict)
+    side_results: dict[str, tuple[str, Any]] = field(default_factory=dict)
+    """Each side task's ``("ok", value)`` or ``("error", one-line message)``."""
 
     @property
     def members(self) -> list[dict[str, Any]]:
@@ -129,14 +131,14 @@ def check_out_dir(out: Path, identity: dict[str, Any], resume: bool) -> dict[str
 
 def _task(spec: FleetSpec, m: Member, out: Path, opts: FleetOptions, token: str, event: str) -> dict[str, Any]:
     return {"name": m.name, "seed": m.seed, "overrides": m.overrides, "config_toml": m.config_toml,
-            "config_sha256": m.config_sha256, "campaign_args": spec.campaign_arguments(),
+            "config_sha256": m.config_sha256, "campaign_args": spec.campaign_arguments(m.alpha_deg),
             "directory": str((out / "members" / m.name).resolve()), "fleet_dir": str(out.resolve()),
             "endpoint": spec.endpoint, "timeout_s": opts.member_timeout_s, "token": token, "cancel_event": event,
             "python": None}
 
 
 def _entry(m: Member) -> dict[str, Any]:
-    return {"index": m.index, "name": m.name, "seed": m.seed, "overrides": m.overrides,
+    return {"index": m.index, "name": m.name, "seed": m.seed, "overrides": m.overrides, "alpha_deg": m.alpha_deg,
             "config_sha256": m.config_sha256, "directory": f"members/{m.name}", "status": "pending",
             "reason": None, "wall_time_s": None, "attempts": 0, "host": None, "results": [], "resumed": False}
 
@@ -212,7 +214,8 @@ def _describe_error(exc: BaseException) -> str:
 
 def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
               log: Callable[[str], None] = lambda m: print(m, file=sys.stderr, flush=True),
-              progress: Callable[[dict[str, int], float], None] | None = None) -> FleetResult:
+              progress: Callable[[dict[str, int], float], None] | None = None,
+              side_tasks: dict[str, tuple[Callable[..., Any], tuple[Any, ...]]] | None = None) -> FleetResult:
     """Carry out the fleet (see the module docstring).
 
     Parameters
@@ -226,6 +229,9 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     progress : callable, optional
         ``progress(counts, eta_s)`` after every look at the members (counts of ``complete``, ``failed``,
         ``running``, ``pending``, ``total``); for tests and front ends.
+    side_tasks : dict, optional
+        ``{name: (fn, args)}``: further module-level functions to run on the same cluster beside the members
+        (the campaign's theory per angle); their outcomes are in ``FleetResult.side_results``.
 
     Raises
     ------
@@ -266,7 +272,7 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     if old is not None:
         log(f"fleet: resuming: {len(members) - len(to_run)} of {len(members)} member(s) verified and kept")
     result = FleetResult(out, doc)
-    if not to_run:
+    if not to_run and not side_tasks:
         _merge_model_flutter(doc, [])
         doc["status"] = "complete" if result.count("failed") == 0 else "failed"
         write_json_atomic(fleet_path, doc)
@@ -278,7 +284,8 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     log(f"fleet: {len(to_run)} member(s) to run on {cluster.slots()} worker thread(s) "
         f"({'scheduler ' + opts.scheduler if opts.scheduler else 'a local cluster'}); {out}")
     try:
-        _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress, result)
+        _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress, result,
+                side_tasks or {}, token)
     finally:
         t_close = time.perf_counter()
         cluster.close()
@@ -305,7 +312,7 @@ def _merge_model_flutter(doc: dict[str, Any], records: list[dict[str, Any]]) -> 
 
 
 def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress,
-            result) -> None:
+            result, side_tasks, token) -> None:
     client = cluster.client
     t0 = time.perf_counter()
     futures = {}
@@ -315,19 +322,28 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
         entries[m.name]["status"] = "queued"
     flutter_futures = {}
     if opts.model_flutter:
-        wanted = {(m.config_sha256, a): m.config_toml for m in members for a in spec.plan.alphas_deg}
+        wanted = {(m.config_sha256, a): m.config_toml for m in members
+                  for a in (spec.plan.alphas_deg if m.alpha_deg is None else (m.alpha_deg,))}
         known = {(r["config_sha256"], r["alpha_deg"]) for r in doc["model_flutter"]}
         for (sha, alpha), toml_text in wanted.items():
             if (sha, alpha) in known:
                 continue
             f = client.submit(model_flutter, toml_text, spec.model, alpha, key=f"fleet-flutter-{sha[:16]}-{alpha:g}-"
-                              f"{tasks[to_run[0].name]['token']}", pure=False, priority=-1)
+                              f"{token}", pure=False, priority=-1)
             flutter_futures[f] = (sha, alpha)
+    side = {client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False): name
+            for name, (fn, args) in side_tasks.items()}
     walls: list[float] = []
     last_line, last_print = "", 0.0
     tty = sys.stderr.isatty()
     try:
-        while futures or flutter_futures:
+        while futures or flutter_futures or side:
+            for f in [f for f in side if f.done()]:
+                name = side.pop(f)
+                try:
+                    result.side_results[name] = ("ok", f.result())
+                except Exception as exc:
+                    result.side_results[name] = ("error", _describe_error(exc))
             changed = _collect_members(futures, entries, walls, log)
             changed = _collect_flutter(flutter_futures, doc, spec.model) or changed
             running_keys = cluster.running_keys()
@@ -352,10 +368,10 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
                 last_line, last_print = line, now
             if progress is not None:
                 progress(counts, eta)
-            _wait_any(list(futures) + list(flutter_futures), 0.5)
+            _wait_any(list(futures) + list(flutter_futures) + list(side), 0.5)
     except KeyboardInterrupt:
         result.interrupted = True
-        _interrupt(client, cluster, event, futures, flutter_futures, entries, log)
+        _interrupt(client, cluster, event, futures, {**flutter_futures, **side}, entries, log)
         doc["status"] = "interrupted"
         raise
     finally:

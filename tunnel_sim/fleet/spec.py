@@ -153,11 +153,15 @@ class Member:
     seed: int
     overrides: dict[str, Any]
     config_toml: str
+    alpha_deg: float | None = None
 
     @property
     def name(self) -> str:
-        """The member's folder name: ``seed<N>`` and its overrides, e.g. ``seed3_structure.modal_damping=0.04``."""
+        """The member's folder name: ``seed<N>`` and its overrides, e.g. ``seed3_structure.modal_damping=0.04``
+        (and ``_alpha<A>`` when the fleet splits the campaign's angles)."""
         parts = [f"seed{self.seed}"] + [f"{k}={_slug(v)}" for k, v in self.overrides.items()]
+        if self.alpha_deg is not None:
+            parts.append(f"alpha{self.alpha_deg:g}")
         return "_".join(parts)
 
     @property
@@ -191,6 +195,9 @@ class FleetSpec:
         Further ``tunnel-sim campaign`` arguments passed to every member as they are (``--campaign-arg``).
     endpoint : str
         ``"unix"`` (a Unix socket per member, the default) or ``"tcp"`` (a free loopback port per member).
+    split_angles : bool
+        One member per angle of the plan as well (``tunnel-sim campaign --workers``): each flies the plan at
+        its one angle.
     """
 
     seeds: tuple[int, ...]
@@ -202,6 +209,7 @@ class FleetSpec:
     replay: bool = True
     campaign_args: tuple[str, ...] = ()
     endpoint: str = "unix"
+    split_angles: bool = False
 
     def __post_init__(self) -> None:
         if self.model not in ("full", "rom"):
@@ -217,11 +225,14 @@ class FleetSpec:
                 "plan": {"alphas_deg": list(self.plan.alphas_deg), "speeds_mps": list(self.plan.speeds_mps),
                          "dwell_s": self.plan.dwell_s},
                 "model": self.model, "base_config_sha256": hashlib.sha256(self.base_config_toml.encode()).hexdigest(),
-                "theory": self.theory, "replay": self.replay, "campaign_args": list(self.campaign_args)}
+                "theory": self.theory, "replay": self.replay, "campaign_args": list(self.campaign_args),
+                "split_angles": self.split_angles}
 
-    def campaign_arguments(self) -> list[str]:
-        """The ``tunnel-sim campaign`` arguments every member shares (plan, model, options)."""
-        args = ["--alphas", ",".join(repr(float(a)) for a in self.plan.alphas_deg),
+    def campaign_arguments(self, alpha_deg: float | None = None) -> list[str]:
+        """The ``tunnel-sim campaign`` arguments of a member (plan, model, options); ``alpha_deg``: a member that
+        flies that one angle of the plan."""
+        alphas = self.plan.alphas_deg if alpha_deg is None else (alpha_deg,)
+        args = ["--alphas", ",".join(repr(float(a)) for a in alphas),
                 "--speeds", ",".join(repr(float(u)) for u in self.plan.speeds_mps),
                 "--dwell", repr(float(self.plan.dwell_s)), "--model", self.model]
         if not self.theory:
@@ -243,14 +254,17 @@ def members_of(spec: FleetSpec, base: SimConfig) -> list[Member]:
     """
     keys = list(spec.vary)
     combos = list(itertools.product(*(spec.vary[k] for k in keys))) if keys else [()]
-    if len(combos) * len(spec.seeds) > MAX_MEMBERS:
-        raise FleetError(f"{len(combos) * len(spec.seeds)} members; at most {MAX_MEMBERS}")
+    n = len(combos) * len(spec.seeds) * (len(spec.plan.alphas_deg) if spec.split_angles else 1)
+    if n > MAX_MEMBERS:
+        raise FleetError(f"{n} members; at most {MAX_MEMBERS}")
     configs = []
     for combo in combos:
         overrides = dict(zip(keys, combo))
         configs.append((overrides, dump_toml(member_config(base, overrides))))
     members: list[Member] = []
+    angles: tuple[float | None, ...] = tuple(spec.plan.alphas_deg) if spec.split_angles else (None,)
     for overrides, toml_text in configs:
         for seed in spec.seeds:
-            members.append(Member(len(members), seed, dict(overrides), toml_text))
+            for alpha in angles:
+                members.append(Member(len(members), seed, dict(overrides), toml_text, alpha))
     return members

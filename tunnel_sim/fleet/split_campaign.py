@@ -1,0 +1,169 @@
+"""One campaign on several workers (``tunnel-sim campaign --workers N | --scheduler ADDR``): its angles as
+fleet members, merged back into the usual campaign folder.
+
+Each angle is a member (:class:`~tunnel_sim.fleet.spec.FleetSpec` with ``split_angles``): a whole campaign at
+that one angle -- its own calibrations, then the speed sweep -- in ``OUT/angles/members/seed<N>_alpha<A>/``,
+with the campaign's seed. The theory runs on the same cluster, one task per angle (flutter for both in-plane
+conditions and the LCO map at that angle), merged into one data set. Then, in ``OUT`` as for one campaign:
+``theory/``, ``calibration.json`` (from the first angle's calibrations), ``report/`` (``analysis report`` over
+every angle's recording, which also writes the onset per angle, ``flutter.json``), ``summary.json`` (the
+steps, the onset per angle beside the theory, the timings, and the recordings), and each angle's recording
+linked as ``recording_alpha<A>.mcap``.
+
+Not the same numbers as the sequential campaign: there the turbulence runs on from one angle to the next and
+the instruments are calibrated once; here each angle starts from its own calibrations with the same seed.
+The Rerun file is not written (``daq replay`` converts one recording; each angle's can be converted alone).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
+from tunnel_sim.campaign.postprocess import _run_step, _theory_lco_model, _write_summary, compute_theory, summary_rows
+from tunnel_sim.campaign.processes import python_module_command, run_checked
+from tunnel_sim.config_toml import dump_toml, load_config
+from tunnel_sim.fleet.runner import FleetOptions, run_fleet
+from tunnel_sim.fleet.spec import FleetSpec
+
+__all__ = ["run_split_campaign", "merge_theory"]
+
+
+def merge_theory(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """The theory data sets of single angles as one (their ``flutter`` and ``lco`` records in angle order)."""
+    merged = dict(parts[0])
+    merged["flutter"] = [r for p in parts for r in p["flutter"]]
+    merged["lco"] = [r for p in parts for r in p["lco"]]
+    return merged
+
+
+def _link(src: Path, dst: Path) -> None:
+    dst.unlink(missing_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+def run_split_campaign(opts: CampaignOptions, workers: int | None = None, scheduler: str | None = None,
+                       log: Callable[[str], None] = print) -> CampaignResult:
+    """Fly ``opts`` with its angles as members on a cluster and merge them (see the module docstring).
+
+    Raises
+    ------
+    CampaignError
+        An angle's member failed (its reason), the output folder holds a campaign (without ``force``), or the
+        options ask for what a split campaign cannot do (several rigs, ``--listen``).
+    """
+    from tunnel_sim.fleet.spec import FleetError
+
+    if len(opts.rigs) != 1 or opts.node_listen:
+        raise CampaignError("--workers/--scheduler fly one rig on endpoints of their own: no --rigs list, no --listen")
+    out = Path(opts.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if (out / "summary.json").exists() or (out / "angles").exists():
+        if not opts.force:
+            raise CampaignError(f"{out} holds a campaign; use --force to overwrite it or choose another --out")
+        shutil.rmtree(out / "angles", ignore_errors=True)
+    base = load_config(opts.config)
+    plan = opts.plan
+    extra = [] if opts.fast else ["--realtime"]
+    spec = FleetSpec(seeds=(opts.seed,), plan=plan, model=opts.model, base_config_toml=dump_toml(base),
+                     theory=False, replay=False, split_angles=True, campaign_args=tuple(extra))
+    side = {}
+    if opts.theory:
+        cfg_path = str(Path(opts.config).resolve()) if opts.config else None
+        for a in plan.alphas_deg:
+            side[f"theory-alpha{a:g}"] = (compute_theory, (cfg_path, (a,), plan.speeds_mps, opts.theory_flutter_model,
+                                                          _theory_lco_model(opts)))
+    result = CampaignResult(out, out / "recording.mcap", completed=False)
+    t0 = time.perf_counter()
+    try:
+        fleet = run_fleet(spec, base, FleetOptions(out_dir=out / "angles", workers=workers, scheduler=scheduler,
+                                                   member_timeout_s=opts.node_timeout_s, model_flutter=False),
+                          log=log, side_tasks=side)
+    except FleetError as exc:
+        raise CampaignError(str(exc)) from None
+    result.timings_s["run"] = time.perf_counter() - t0
+    failed = [m for m in fleet.members if m["status"] != "complete"]
+    if failed:
+        raise CampaignError("; ".join(f"angle {m['alpha_deg']:g} deg: {m['reason']}" for m in failed))
+    recordings = []
+    for m in fleet.members:
+        link = out / f"recording_alpha{m['alpha_deg']:g}.mcap"
+        _link(out / "angles" / m["directory"] / "recording.mcap", link)
+        recordings.append(link)
+    result.recording = recordings[0]
+    _merge_outputs(opts, result, recordings, fleet, log)
+    result.completed = True
+    return result
+
+
+def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: list[Path], fleet: Any,
+                   log: Callable[[str], None]) -> None:
+    """Theory, calibrate, report over every recording, summary.json: the steps of one campaign."""
+    import json
+
+    from tunnel_sim.outputs.theory_outputs import write_theory_outputs
+
+    out = result.out_dir
+    t0 = time.perf_counter()
+    theory_data = None
+    if opts.theory:
+        def theory_step() -> Any:
+            parts = []
+            for a in opts.plan.alphas_deg:
+                status, value = fleet.side_results.get(f"theory-alpha{a:g}", ("error", "not computed"))
+                if status != "ok":
+                    raise CampaignError(f"the theory at {a:g} deg failed: {value}")
+                parts.append(value)
+            data = merge_theory(parts)
+            write_theory_outputs(data, out / "theory")
+            return data
+
+        outcome, theory_data = _run_step("theory", theory_step, log)
+        result.steps.append(outcome)
+        if theory_data is not None:
+            result.theory = out / "theory" / "theory.json"
+    result.timings_s["theory"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    analysis = python_module_command("analysis.cli")
+    cal = out / "calibration.json"
+    cal_log = out / "analysis-calibrate.log"
+    outcome, _ = _run_step("calibrate:default", lambda: run_checked(
+        analysis + ["calibrate", str(recordings[0]), "--out", str(cal)], cal_log, "analysis calibrate"), log,
+        log_path=cal_log)
+    result.steps.append(outcome)
+    onset = out / "flutter.json"
+    onset.unlink(missing_ok=True)
+    report_log = out / "analysis-report.log"
+    cmd = analysis + ["report", *map(str, recordings), "--calibration", str(cal), "--out", str(out / "report"),
+                      "--flutter-json", str(onset)]
+    if result.theory is not None:
+        cmd += ["--theory", str(out / "theory")]
+    missing = [] if outcome.status == "ok" else ["calibrate:default"]
+    report, _ = _run_step("report:default", lambda: run_checked(cmd, report_log, "analysis report"), log,
+                          log_path=report_log, missing=missing)
+    flutter_json = None
+    try:
+        flutter_json = json.loads(onset.read_text(encoding="utf-8"))
+        result.steps.append(StepOutcome("flutter:default", "ok", report.seconds, "", str(report_log)))
+    except (OSError, ValueError):
+        result.steps.append(StepOutcome("flutter:default", "failed" if report.status != "skipped" else "skipped",
+                                        report.seconds, report.message or "no onset document", str(report_log)))
+    result.steps.append(report)
+    result.timings_s["analysis"] = time.perf_counter() - t0
+    if outcome.status == "ok":
+        result.calibration = cal
+    if report.status == "ok":
+        result.report = next(iter(sorted((out / "report").glob("*.md"))), None)
+    if flutter_json is not None:
+        result.summary = [{"rig": "default", **row} for row in summary_rows(flutter_json, theory_data)]
+    result.notes.append(f"flown as {len(recordings)} members (one per angle) on a cluster: "
+                        + ", ".join(r.name for r in recordings) + "; no Rerun file (daq replay converts each)")
+    result.timings_s.update({f"fleet_{k}": v for k, v in fleet.timings_s.items()})
+    _write_summary(out, result)
