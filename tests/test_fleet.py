@@ -477,9 +477,10 @@ def test_member_results_carry_predictions_when_the_analysis_made_them(tmp_path):
 # ----------------------------------------------------------------------------- one campaign on several workers
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_a_campaign_on_two_workers_flies_its_angles_as_members_and_merges_them(tmp_path):
-    """``tunnel-sim campaign --workers 2``: one member per angle; the merged folder has the theory of both angles
+    """(slow: 20-40 s; ``pytest -m slow tests/test_fleet.py``) ``tunnel-sim campaign --workers 2``: one member per angle; the merged folder has the theory of both angles
     (the model's own flutter speed, computed here independently), one calibration, one report over both
     recordings and the onset of each angle; each angle's recording is that of a plain one-angle campaign with
     the same seed, byte for byte in its data."""

@@ -54,6 +54,9 @@ class CampaignOptions:
         Overwrite an existing output directory's recording.
     node_timeout_s : float
         Wall-clock limit for the nodes' run (a hung node is stopped and reported).
+    analysis : bool
+        Post-process the recording (theory, calibrate, flutter, report, .rrd); False: fly and record only,
+        summary.json holding the run's timings and notes.
     """
 
     plan: CampaignPlan
@@ -70,6 +73,7 @@ class CampaignOptions:
     replay: bool = True
     force: bool = False
     node_timeout_s: float = 3600.0
+    analysis: bool = True
 
 
 @dataclass

@@ -24,7 +24,8 @@ from daq.wire import strict_json
 from tunnel_sim.campaign.background import BackgroundCall
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.plan import campaign_script, planned_dwells
-from tunnel_sim.campaign.postprocess import _post_process, _theory_lco_model, compute_theory, format_summary, summary_rows
+from tunnel_sim.campaign.postprocess import (_post_process, _theory_lco_model, _write_summary, compute_theory,
+                                             format_summary, summary_rows)
 from tunnel_sim.campaign.processes import _follow, _Processes, _stop, free_tcp_endpoint
 
 __all__ = ["CampaignOptions", "CampaignResult", "CampaignError", "StepOutcome", "run_campaign", "free_tcp_endpoint",
@@ -48,7 +49,7 @@ def run_campaign(opts: CampaignOptions, log: Callable[[str], None] = print) -> C
     result, script_path = _prepare(opts)
     # the theory needs only the plan and the configuration: computed in its own process while the nodes fly
     theory = (BackgroundCall(compute_theory, opts.config, opts.plan.alphas_deg, opts.plan.speeds_mps,
-                             opts.theory_flutter_model, _theory_lco_model(opts)) if opts.theory else None)
+                             opts.theory_flutter_model, _theory_lco_model(opts)) if opts.theory and opts.analysis else None)
     try:
         return _fly_and_process(opts, result, script_path, theory, log)
     finally:
@@ -83,6 +84,9 @@ def _fly_and_process(opts: CampaignOptions, result: CampaignResult, script_path:
         if not done:
             return result
     result.completed = not interrupted
+    if not opts.analysis:  # fly and record only (a fleet member whose analysis is done by the merge)
+        _write_summary(result.out_dir, result)
+        return result
     _post_process(opts, result, result.recording, log, theory)
     return result
 

@@ -39,6 +39,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="endpoint for the tunnel node to listen on (default: a free loopback port)")
     p.add_argument("--no-theory", action="store_true", help="skip the theory comparison")
     p.add_argument("--no-replay", action="store_true", help="skip the Rerun .rrd")
+    p.add_argument("--no-analysis", action="store_true",
+                   help="fly and record only: no theory, calibration, report or .rrd (summary.json has the timings)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output directory (default: a new recordings/<YYYY-MM-DD>_<rig>_campaign-seed<N>/, "
                         "suffixed _2, _3... rather than reusing one)")
@@ -89,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out is not None else _default_out_dir(rigs, args.seed)
     opts = CampaignOptions(plan=plan, out_dir=out_dir, rigs=rigs, fast=not args.realtime, model=args.model,
                            config=cfg if args.config == "-" else args.config, seed=args.seed, node_listen=args.listen, theory=not args.no_theory,
-                           replay=not args.no_replay, force=args.force, theory_flutter_model=args.model)
+                           replay=not args.no_replay, force=args.force, theory_flutter_model=args.model,
+                           analysis=not args.no_analysis)
     n_dwells = len(plan.alphas_deg) * len(plan.speeds_mps)
     print(f"campaign: {len(plan.alphas_deg)} angle(s) x {len(plan.speeds_mps)} speed(s) = {n_dwells} dwells of "
           f"{plan.dwell_s:g} s, {plan.duration_s:.0f} s simulated, {args.model} aerodynamics, "

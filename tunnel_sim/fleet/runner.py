@@ -331,7 +331,8 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
             f = client.submit(model_flutter, toml_text, spec.model, alpha, key=f"fleet-flutter-{sha[:16]}-{alpha:g}-"
                               f"{token}", pure=False, priority=-1)
             flutter_futures[f] = (sha, alpha)
-    side = {client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False): name
+    # below the members: they fill the workers first, the side tasks the slots the last round leaves idle
+    side = {client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False, priority=-1): name
             for name, (fn, args) in side_tasks.items()}
     walls: list[float] = []
     last_line, last_print = "", 0.0

@@ -71,7 +71,7 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
         shutil.rmtree(out / "angles", ignore_errors=True)
     base = load_config(opts.config)
     plan = opts.plan
-    extra = [] if opts.fast else ["--realtime"]
+    extra = ["--no-analysis"] + ([] if opts.fast else ["--realtime"])  # the merge analyses every angle at once
     spec = FleetSpec(seeds=(opts.seed,), plan=plan, model=opts.model, base_config_toml=dump_toml(base),
                      theory=False, replay=False, split_angles=True, campaign_args=tuple(extra))
     side = {}
