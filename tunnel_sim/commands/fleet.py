@@ -107,6 +107,12 @@ def run(args: argparse.Namespace) -> int:
           f"{len(members) // len(seeds)} configuration(s); each {len(plan.alphas_deg)} angle(s) x "
           f"{len(plan.speeds_mps)} speed(s), {plan.duration_s:.0f} s simulated, {args.model} aerodynamics",
           file=sys.stderr, flush=True)
+    import signal
+
+    def _terminate(*_: object) -> None:
+        raise KeyboardInterrupt  # SIGTERM stops the fleet as Ctrl-C does: every member's group, the cluster
+
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         result = run_fleet(spec, base, opts)
     except FleetError as exc:
@@ -115,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"tunnel-sim fleet: interrupted; every member stopped; {Path(args.out) / 'fleet.json'} says which "
               "completed (--resume continues)", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     n_ok, n_failed = result.count("complete"), result.count("failed")
     print(f"fleet: {n_ok} of {len(result.members)} member(s) complete, {n_failed} failed: "
           f"{result.out_dir / 'fleet.json'}")
