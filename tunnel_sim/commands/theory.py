@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tunnel_sim.commands._aeroelastic import (add_model_arguments, add_point_argument, check_alpha, parse_list,
                                              resolve_point, setup_from_args)
@@ -22,14 +23,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="also the structural roots over --speeds per angle with this aerodynamics (root_sweeps: the "
                         "V-g and V-f curves 'analysis report' sets the identified modes beside)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="compute the angles in parallel on a local Dask cluster of N workers")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                       help="compute the angles on an existing Dask scheduler's workers")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
-
     alphas = [check_alpha(a) for a in parse_list(args.alphas, "--alphas")]
     speeds = parse_list(args.speeds, "--speeds")
     setup = setup_from_args(args)
@@ -39,15 +41,10 @@ def run(args: argparse.Namespace) -> int:
             setup.mode_values_at(point)
         except ValueError as exc:
             raise SystemExit(f"tunnel-sim: --point: {exc}") from None
-    total = 2 * len(alphas) + len(alphas) * len(speeds) + (len(alphas) if args.sweep_model else 0)
-    with tqdm(total=total, desc="theory", unit="case", file=sys.stderr) as bar:
-
-        def tick(label: str) -> None:
-            bar.set_postfix_str(label)
-            bar.update(1)
-
-        data = theory_dataset(setup, alphas, speeds, args.flutter_model, args.model, args.inplane, args.duration, tick,
-                              point_m=point, point_label=label, sweep_model=args.sweep_model)
+    if args.workers is not None or args.scheduler is not None:
+        data = _on_cluster(args, alphas, speeds, point, label)
+    else:
+        data = _here(args, setup, alphas, speeds, point, label)
     paths = write_theory_outputs(data, args.out)
     print(f"{'in-plane':>9} {'alpha':>6} {'U_f m/s':>9} {'f_f Hz':>8} {'tip/h':>7}")
     for r in data["flutter"]:
@@ -55,3 +52,36 @@ def run(args: argparse.Namespace) -> int:
               f"{r['static_tip_deflection_over_h']:7.1f}")
     print("tunnel-sim: wrote " + ", ".join(str(p) for p in paths))
     return 0
+
+
+def _here(args: argparse.Namespace, setup, alphas: list[float], speeds: list[float], point, label: str) -> dict:
+    """The data set computed in this process, with a progress bar."""
+    from tqdm import tqdm
+
+    from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
+
+    total = 2 * len(alphas) + len(alphas) * len(speeds) + (len(alphas) if args.sweep_model else 0)
+    with tqdm(total=total, desc="theory", unit="case", file=sys.stderr) as bar:
+
+        def tick(label: str) -> None:
+            bar.set_postfix_str(label)
+            bar.update(1)
+
+        return theory_dataset(setup, alphas, speeds, args.flutter_model, args.model, args.inplane, args.duration,
+                              tick, point_m=point, point_label=label, sweep_model=args.sweep_model)
+
+
+def _on_cluster(args: argparse.Namespace, alphas: list[float], speeds: list[float], point, label: str) -> dict:
+    """The data set with one task per angle on a Dask cluster (the same numbers), merged in angle order."""
+    from tunnel_sim.fleet.cluster_map import map_on_cluster, merge_theory, theory_at_angle
+    from tunnel_sim.fleet.spec import FleetError
+
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise SystemExit(f"tunnel-sim theory: --workers must be between 1 and 1024, got {args.workers}")
+    config = str(Path(args.config).resolve()) if args.config else None
+    calls = [(config, a, speeds, args.flutter_model, args.model, args.inplane, args.duration, point, label)
+             for a in alphas]
+    try:
+        return merge_theory(map_on_cluster(theory_at_angle, calls, args.workers, args.scheduler))
+    except FleetError as exc:
+        raise SystemExit(f"tunnel-sim theory: {exc}") from None

@@ -27,18 +27,11 @@ from tunnel_sim.campaign.options import CampaignError, CampaignOptions, Campaign
 from tunnel_sim.campaign.postprocess import _run_step, _theory_lco_model, _write_summary, compute_theory, summary_rows
 from tunnel_sim.campaign.processes import python_module_command, run_checked
 from tunnel_sim.config_toml import dump_toml, load_config
+from tunnel_sim.fleet.cluster_map import merge_theory
 from tunnel_sim.fleet.runner import FleetOptions, run_fleet
 from tunnel_sim.fleet.spec import FleetSpec
 
 __all__ = ["run_split_campaign", "merge_theory"]
-
-
-def merge_theory(parts: list[dict[str, Any]]) -> dict[str, Any]:
-    """The theory data sets of single angles as one (their ``flutter`` and ``lco`` records in angle order)."""
-    merged = dict(parts[0])
-    merged["flutter"] = [r for p in parts for r in p["flutter"]]
-    merged["lco"] = [r for p in parts for r in p["lco"]]
-    return merged
 
 
 def _link(src: Path, dst: Path) -> None:
