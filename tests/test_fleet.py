@@ -505,6 +505,10 @@ def test_a_campaign_on_two_workers_flies_its_angles_as_members_and_merges_them(t
         assert row["onset_speed_mps"] is not None
     onset = json.loads((out / "flutter.json").read_text())
     assert [a["alpha_deg"] for a in onset["angles"]] == [0.0, 2.0]
+    # the members only flew and recorded (campaign --no-analysis): the analysis is the merge's, done once
+    members = sorted((out / "angles" / "members").iterdir())
+    assert [m.name for m in members] == ["seed1_alpha0", "seed1_alpha2"]
+    assert all((m / "recording.mcap").exists() and not (m / "report").exists() for m in members)
     assert (out / "report" / "report.md").exists() and (out / "calibration.json").exists()
     # the 2 deg member is the plain campaign at 2 deg with the same seed
     plain = tmp_path / "plain2"
