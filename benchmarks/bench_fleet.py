@@ -12,7 +12,7 @@ scheduling, fleet.json, the model's flutter speed, the report -- as a fraction o
 target <= 5 %), with the breakdown. The machine has two cores shared with whatever else runs: the load average
 is printed beside the numbers.
 
-Run: ``python -m benchmarks.bench_fleet [--dwell 12] [--speeds 44:50:2]`` from the repository root.
+Run: ``python -m benchmarks.bench_fleet [--dwell 12] [--speeds 44:50:2] [--repeat 2] [--paper]`` from the repository root.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ def main() -> None:
     ap.add_argument("--dwell", type=float, default=12.0)
     ap.add_argument("--speeds", default="44:50:2")
     ap.add_argument("--members", type=int, default=4)
+    ap.add_argument("--repeat", type=int, default=2, help="interleaved rounds; the fastest of each kind is kept")
     ap.add_argument("--paper", action="store_true",
                     help="also time `tunnel-sim campaign --paper --no-replay` alone and with --workers 2 (minutes)")
     args = ap.parse_args()
@@ -57,30 +58,38 @@ def main() -> None:
         # warm the caches (ROM, numba) once, outside every measurement
         subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(tmp_path / "warm"),
                         "--seed", "99"] + spec.campaign_arguments(), capture_output=True, check=True)
-        t0 = time.perf_counter()
-        for s in seeds:
-            subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(tmp_path / f"plain{s}"),
-                            "--seed", str(s)] + spec.campaign_arguments(), capture_output=True, check=True)
-        t_plain = time.perf_counter() - t0
-        runs = {}
-        for n in (1, 2):
-            out = tmp_path / f"fleet{n}"
+        # interleaved rounds, the fastest of each kind kept: on a shared machine the other users' load comes and
+        # goes, and the minimum is the run it disturbed least
+        plain_walls: list[float] = []
+        runs: dict[int, tuple[float, object]] = {}
+        for r in range(args.repeat):
             t0 = time.perf_counter()
-            res = run_fleet(spec, base, FleetOptions(out_dir=out, workers=n), log=lambda m: None)
-            wall = time.perf_counter() - t0
-            assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
-            runs[n] = (wall, res)
+            for s in seeds:
+                subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out",
+                                str(tmp_path / f"plain{r}-{s}"), "--seed", str(s)] + spec.campaign_arguments(),
+                               capture_output=True, check=True)
+            plain_walls.append(time.perf_counter() - t0)
+            for n in (1, 2):
+                out = tmp_path / f"fleet{n}-{r}"
+                t0 = time.perf_counter()
+                res = run_fleet(spec, base, FleetOptions(out_dir=out, workers=n), log=lambda m: None)
+                wall = time.perf_counter() - t0
+                assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
+                if n not in runs or wall < runs[n][0]:
+                    runs[n] = (wall, res)
+            print(f"  round {r + 1}: plain {plain_walls[-1]:.1f} s, load average {os.getloadavg()[0]:.2f}")
+        t_plain = min(plain_walls)
         from analysis.fleet import write_fleet_report
 
         t0 = time.perf_counter()
-        write_fleet_report(tmp_path / "fleet2", tmp_path / "fleet2" / "report")
+        write_fleet_report(runs[2][1].out_dir, runs[2][1].out_dir / "report")
         t_report = time.perf_counter() - t0
-        doc1 = json.loads((tmp_path / "fleet1" / "fleet.json").read_text())
+        doc1 = json.loads((runs[1][1].out_dir / "fleet.json").read_text())
     (t1, r1), (t2, _) = runs[1], runs[2]
-    members_sum_1 = r1.timings_s["members_sum"]
+    members_sum_1 = r1.timings_s["members_sum"]  # type: ignore[attr-defined]
     print(f"  plain campaigns one after another   {t_plain:7.1f} s")
     for n, (wall, res) in runs.items():
-        t = res.timings_s
+        t = res.timings_s  # type: ignore[attr-defined]
         print(f"  fleet, {n} worker(s)                 {wall:7.1f} s  (cluster start {t['cluster_start']:.1f} s, "
               f"members {t['members']:.1f} s wall / {t['members_sum']:.1f} s summed, close {t['cluster_close']:.1f} s)")
     print(f"  analysis fleet (report)             {t_report:7.1f} s")
