@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from tunnel_sim.commands._aeroelastic import (add_model_arguments, add_point_argument, check_alpha, parse_list,
                                              resolve_point, setup_from_args)
@@ -42,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise SystemExit(f"tunnel-sim: --point: {exc}") from None
     if args.workers is not None or args.scheduler is not None:
-        data = _on_cluster(args, alphas, speeds, point, label)
+        data = _on_cluster(args, setup.cfg, alphas, speeds, point, label)
     else:
         data = _here(args, setup, alphas, speeds, point, label)
     paths = write_theory_outputs(data, args.out)
@@ -71,15 +70,14 @@ def _here(args: argparse.Namespace, setup, alphas: list[float], speeds: list[flo
                               tick, point_m=point, point_label=label, sweep_model=args.sweep_model)
 
 
-def _on_cluster(args: argparse.Namespace, alphas: list[float], speeds: list[float], point, label: str) -> dict:
+def _on_cluster(args: argparse.Namespace, cfg, alphas: list[float], speeds: list[float], point, label: str) -> dict:
     """The data set with one task per angle on a Dask cluster (the same numbers), merged in angle order."""
     from tunnel_sim.fleet.cluster_map import map_on_cluster, merge_theory, theory_at_angle
     from tunnel_sim.fleet.spec import FleetError
 
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise SystemExit(f"tunnel-sim theory: --workers must be between 1 and 1024, got {args.workers}")
-    config = str(Path(args.config).resolve()) if args.config else None
-    calls = [(config, a, speeds, args.flutter_model, args.model, args.inplane, args.duration, point, label)
+    calls = [(cfg, a, speeds, args.flutter_model, args.model, args.inplane, args.duration, point, label)
              for a in alphas]
     try:
         return merge_theory(map_on_cluster(theory_at_angle, calls, args.workers, args.scheduler))

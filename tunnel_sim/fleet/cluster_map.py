@@ -44,16 +44,20 @@ def map_on_cluster(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], wor
         cluster.close()
 
 
-def theory_at_angle(config: str | None, alpha_deg: float, speeds_mps: Sequence[float], flutter_model: str,
+def theory_at_angle(config: Any, alpha_deg: float, speeds_mps: Sequence[float], flutter_model: str,
                     lco_model: str, inplane_bc: str | None, duration_s: float, point_m: Sequence[float] | None,
                     point_label: str) -> dict[str, Any]:
-    """The theory data set of one angle (:func:`tunnel_sim.aeroelastic.solvers.theory.theory_dataset`)."""
+    """The theory data set of one angle (:func:`tunnel_sim.aeroelastic.solvers.theory.theory_dataset`);
+    ``config`` a :class:`~tunnel_sim.config.SimConfig` (picklable: a remote worker needs no file) or a path."""
     from tunnel_sim.aero.rom_cache import rom_source_from_environment
     from tunnel_sim.aeroelastic.options.build import build_setup
     from tunnel_sim.aeroelastic.solvers.theory import theory_dataset
     from tunnel_sim.config_toml import load_config
 
-    setup = build_setup(load_config(config), rom_source=rom_source_from_environment())
+    from tunnel_sim.config import SimConfig
+
+    cfg = config if isinstance(config, SimConfig) else load_config(config)
+    setup = build_setup(cfg, rom_source=rom_source_from_environment())
     return theory_dataset(setup, [alpha_deg], speeds_mps, flutter_model, lco_model, inplane_bc, duration_s,
                           point_m=point_m, point_label=point_label)
 

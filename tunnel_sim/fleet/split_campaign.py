@@ -26,6 +26,7 @@ from typing import Any, Callable
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.postprocess import _run_step, _theory_lco_model, _write_summary, compute_theory, summary_rows
 from tunnel_sim.campaign.processes import python_module_command, run_checked
+from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import dump_toml, load_config
 from tunnel_sim.fleet.cluster_map import merge_theory
 from tunnel_sim.fleet.runner import FleetOptions, run_fleet
@@ -62,16 +63,15 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
         if not opts.force:
             raise CampaignError(f"{out} holds a campaign; use --force to overwrite it or choose another --out")
         shutil.rmtree(out / "angles", ignore_errors=True)
-    base = load_config(opts.config)
+    base = opts.config if isinstance(opts.config, SimConfig) else load_config(opts.config)
     plan = opts.plan
     extra = ["--no-analysis"] + ([] if opts.fast else ["--realtime"])  # the merge analyses every angle at once
     spec = FleetSpec(seeds=(opts.seed,), plan=plan, model=opts.model, base_config_toml=dump_toml(base),
                      theory=False, replay=False, split_angles=True, campaign_args=tuple(extra))
     side = {}
     if opts.theory:
-        cfg_path = str(Path(opts.config).resolve()) if opts.config else None
-        for a in plan.alphas_deg:
-            side[f"theory-alpha{a:g}"] = (compute_theory, (cfg_path, (a,), plan.speeds_mps, opts.theory_flutter_model,
+        for a in plan.alphas_deg:  # the configuration itself (picklable), not a path a remote worker may not see
+            side[f"theory-alpha{a:g}"] = (compute_theory, (base, (a,), plan.speeds_mps, opts.theory_flutter_model,
                                                           _theory_lco_model(opts)))
     result = CampaignResult(out, out / "recording.mcap", completed=False)
     t0 = time.perf_counter()
