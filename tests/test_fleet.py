@@ -486,13 +486,15 @@ def test_a_campaign_on_two_workers_flies_its_angles_as_members_and_merges_them(t
     the same seed, byte for byte in its data."""
     out = tmp_path / "split"
     proc = subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--workers", "2", "--out", str(out),
-                           "--model", "rom", "--alphas", "0,2", "--speeds", "44:50:2", "--dwell", "12",
-                           "--no-replay"], capture_output=True, text=True, timeout=600)
+                           "--model", "rom", "--alphas", "0,2", "--speeds", "44:50:2", "--dwell", "12"],
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     assert [r["alpha_deg"] for r in summary["summary"]] == [0.0, 2.0]
     assert {s["name"]: s["status"] for s in summary["steps"]} == {
-        "theory": "ok", "calibrate:default": "ok", "flutter:default": "ok", "report:default": "ok"}
+        "theory": "ok", "calibrate:default": "ok", "flutter:default": "ok", "report:default": "ok",
+        "replay:alpha0": "ok", "replay:alpha2": "ok"}
+    assert all((out / f"campaign_alpha{a}.rrd").stat().st_size > 0 for a in (0, 2))
     from tunnel_sim.aeroelastic.options.build import build_setup
     from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 

@@ -12,14 +12,17 @@ linked as ``recording_alpha<A>.mcap``.
 
 Not the same numbers as the sequential campaign: there the turbulence runs on from one angle to the next and
 the instruments are calibrated once; here each angle starts from its own calibrations with the same seed.
-The Rerun file is not written (``daq replay`` converts one recording; each angle's can be converted alone).
+The Rerun files are one per angle (``campaign_alpha<A>.rrd``: ``daq replay`` converts one run of one
+recording), written one at a time beside the report.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -96,6 +99,26 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
     return result
 
 
+def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | None,
+             log: Callable[[str], None]) -> list[StepOutcome]:
+    """``daq replay`` of each angle's recording into ``campaign_alpha<A>.rrd`` (optional steps)."""
+    from tunnel_sim.campaign.processes import run_id_of
+
+    out = Path(opts.out_dir)
+    outcomes = []
+    for a, rec in zip(opts.plan.alphas_deg, recordings):
+        rrd, replay_log = out / f"campaign_alpha{a:g}.rrd", out / f"replay_alpha{a:g}.log"
+        cmd = python_module_command("daq.cli") + ["replay", str(rec), "--save", str(rrd), "--force", "--run",
+                                                  run_id_of(opts.rigs[0], opts.seed)]
+        if calibration is not None:
+            cmd += ["--calibration", str(calibration)]
+        what = f"daq replay ({a:g} deg)"
+        outcome, _ = _run_step(f"replay:alpha{a:g}", functools.partial(run_checked, cmd, replay_log, what), log,
+                               log_path=replay_log, optional=True)
+        outcomes.append(outcome)
+    return outcomes
+
+
 def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: list[Path], fleet: Any,
                    log: Callable[[str], None]) -> None:
     """Theory, calibrate, report over every recording, summary.json: the steps of one campaign."""
@@ -139,8 +162,15 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
     if result.theory is not None:
         cmd += ["--theory", str(out / "theory")]
     missing = [] if outcome.status == "ok" else ["calibrate:default"]
-    report, _ = _run_step("report:default", lambda: run_checked(cmd, report_log, "analysis report"), log,
-                          log_path=report_log, missing=missing)
+    # the optional Rerun files, one per angle, one at a time beside the report (as the campaign does)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        replays = pool.submit(_replays, opts, recordings, cal if not missing else None, log) if opts.replay else None
+        report, _ = _run_step("report:default", lambda: run_checked(cmd, report_log, "analysis report"), log,
+                              log_path=report_log, missing=missing)
+        t_replay = time.perf_counter()
+        replay_outcomes = replays.result() if replays is not None else []
+        if replays is not None:
+            result.timings_s["replay"] = time.perf_counter() - t_replay
     flutter_json = None
     try:
         flutter_json = json.loads(onset.read_text(encoding="utf-8"))
@@ -149,7 +179,11 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
         result.steps.append(StepOutcome("flutter:default", "failed" if report.status != "skipped" else "skipped",
                                         report.seconds, report.message or "no onset document", str(report_log)))
     result.steps.append(report)
-    result.timings_s["analysis"] = time.perf_counter() - t0
+    result.steps.extend(replay_outcomes)
+    result.timings_s["analysis"] = time.perf_counter() - t0 - result.timings_s.get("replay", 0.0)
+    rrds = [out / f"campaign_alpha{a:g}.rrd" for a in opts.plan.alphas_deg]
+    if replay_outcomes and replay_outcomes[0].status == "ok":
+        result.rrd = rrds[0]
     if outcome.status == "ok":
         result.calibration = cal
     if report.status == "ok":
@@ -157,6 +191,7 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
     if flutter_json is not None:
         result.summary = [{"rig": "default", **row} for row in summary_rows(flutter_json, theory_data)]
     result.notes.append(f"flown as {len(recordings)} members (one per angle) on a cluster: "
-                        + ", ".join(r.name for r in recordings) + "; no Rerun file (daq replay converts each)")
+                        + ", ".join(r.name for r in recordings)
+                        + ("; one Rerun file per angle: " + ", ".join(r.name for r in rrds) if opts.replay else ""))
     result.timings_s.update({f"fleet_{k}": v for k, v in fleet.timings_s.items()})
     _write_summary(out, result)
