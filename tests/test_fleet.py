@@ -531,7 +531,7 @@ def test_the_theory_on_two_workers_gives_the_same_data_set(tmp_path):
     """``tunnel-sim theory --workers 2``: one task per angle on a LocalCluster, merged: the same theory.json as
     the data set computed in one process."""
     common = [sys.executable, "-m", "tunnel_sim.cli", "theory", "--alphas", "0,2", "--speeds", "44,46",
-              "--duration", "3", "--model", "rom", "--flutter-model", "rom"]
+              "--duration", "3", "--model", "rom", "--flutter-model", "rom", "--sweep", "rom"]
     for name, extra in (("here", []), ("cluster", ["--workers", "2"])):
         proc = subprocess.run(common + ["--out", str(tmp_path / name)] + extra, capture_output=True, text=True,
                               timeout=600)
@@ -539,4 +539,5 @@ def test_the_theory_on_two_workers_gives_the_same_data_set(tmp_path):
     here = json.loads((tmp_path / "here" / "theory.json").read_text())
     cluster = json.loads((tmp_path / "cluster" / "theory.json").read_text())
     assert [r["alpha_deg"] for r in cluster["flutter"]] == [r["alpha_deg"] for r in here["flutter"]]
+    assert [r["alpha_deg"] for r in cluster["root_sweeps"]] == [0.0, 2.0]
     assert cluster == here

@@ -77,8 +77,8 @@ def _on_cluster(args: argparse.Namespace, cfg, alphas: list[float], speeds: list
 
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise SystemExit(f"tunnel-sim theory: --workers must be between 1 and 1024, got {args.workers}")
-    calls = [(cfg, a, speeds, args.flutter_model, args.model, args.inplane, args.duration, point, label)
-             for a in alphas]
+    calls = [(cfg, a, speeds, args.flutter_model, args.model, args.inplane, args.duration, point, label,
+              args.sweep_model) for a in alphas]
     try:
         return merge_theory(map_on_cluster(theory_at_angle, calls, args.workers, args.scheduler))
     except FleetError as exc:

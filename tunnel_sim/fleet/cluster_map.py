@@ -46,7 +46,7 @@ def map_on_cluster(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], wor
 
 def theory_at_angle(config: Any, alpha_deg: float, speeds_mps: Sequence[float], flutter_model: str,
                     lco_model: str, inplane_bc: str | None, duration_s: float, point_m: Sequence[float] | None,
-                    point_label: str) -> dict[str, Any]:
+                    point_label: str, sweep_model: str | None = None) -> dict[str, Any]:
     """The theory data set of one angle (:func:`tunnel_sim.aeroelastic.solvers.theory.theory_dataset`);
     ``config`` a :class:`~tunnel_sim.config.SimConfig` (picklable: a remote worker needs no file) or a path."""
     from tunnel_sim.aero.rom_cache import rom_source_from_environment
@@ -59,14 +59,16 @@ def theory_at_angle(config: Any, alpha_deg: float, speeds_mps: Sequence[float], 
     cfg = config if isinstance(config, SimConfig) else load_config(config)
     setup = build_setup(cfg, rom_source=rom_source_from_environment())
     return theory_dataset(setup, [alpha_deg], speeds_mps, flutter_model, lco_model, inplane_bc, duration_s,
-                          point_m=point_m, point_label=point_label)
+                          point_m=point_m, point_label=point_label, sweep_model=sweep_model)
 
 
 def merge_theory(parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The theory data sets of single angles as one, in the order of one data set over every angle: the flutter
-    records by in-plane condition, then angle; the LCO records by angle, then speed."""
+    records by in-plane condition, then angle; the LCO records (and the root sweeps) by angle, then speed."""
     merged = dict(parts[0])
     bcs = list(dict.fromkeys(r["inplane_bc"] for r in parts[0]["flutter"]))
     merged["flutter"] = [r for bc in bcs for p in parts for r in p["flutter"] if r["inplane_bc"] == bc]
     merged["lco"] = [r for p in parts for r in p["lco"]]
+    if "root_sweeps" in parts[0]:  # per angle, in angle order
+        merged["root_sweeps"] = [r for p in parts for r in p["root_sweeps"]]
     return merged
