@@ -388,7 +388,8 @@ def test_a_member_whose_worker_dies_twice_is_marked_failed(tmp_path):
 
 
 @pytest.mark.e2e
-def test_ctrl_c_stops_every_member_and_leaves_no_process(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_stops_every_member_and_leaves_no_process(tmp_path, sig):
     out = tmp_path / "interrupted"
     long_members = ["--model", "rom", "--alphas", "0", "--speeds", "10:50:2", "--dwell", "20", "--no-theory",
                     "--no-replay"]
@@ -402,7 +403,7 @@ def test_ctrl_c_stops_every_member_and_leaves_no_process(tmp_path):
         groups = {g.pid for g in _guards(out)}
         fleet_tree = [proc.pid] + [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
         assert len(fleet_tree) >= 3  # the fleet, and its cluster's worker processes
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
