@@ -281,7 +281,10 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     cluster = _Cluster(opts)
     doc["cluster"] = cluster.description
     result.timings_s["cluster_start"] = time.perf_counter() - t_cluster
-    log(f"fleet: {len(to_run)} member(s) to run on {cluster.slots()} worker thread(s) "
+    if opts.scheduler and not cluster.client.nthreads():
+        log(f"fleet: the scheduler {opts.scheduler} has no workers yet; the members wait for them "
+            f"(start some with: dask worker {opts.scheduler} --nthreads 1)")
+    log(f"fleet: {len(to_run)} member(s) to run on {sum(cluster.client.nthreads().values())} worker thread(s) "
         f"({'scheduler ' + opts.scheduler if opts.scheduler else 'a local cluster'}); {out}")
     try:
         _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress, result,
