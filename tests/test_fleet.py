@@ -369,15 +369,22 @@ def test_a_member_whose_worker_dies_twice_is_marked_failed(tmp_path):
     out = tmp_path / "dies"
     kills: list[int] = []
 
+    sockets = {}
+
     def kill_each_start(counts, eta) -> None:
         for g in _guards(out):
             if g.pid not in kills:
+                cmdline = g.cmdline()
+                sockets[g.pid] = Path(cmdline[cmdline.index("--remove") + 1])
                 kills.append(g.pid)
                 os.kill(g.ppid(), signal.SIGKILL)
 
     res = run_fleet(_spec(seeds=(1,)), load_config(None), FleetOptions(out_dir=out, workers=1, model_flutter=False),
                     log=lambda m: None, progress=kill_each_start)
     (m,) = res.members
+    # the members' private socket folders went with them (the guard removes them: the worker could not)
+    assert len(sockets) == 2 and all(p.name.startswith("tsfleet-") for p in sockets.values())
+    wait_until(lambda: not any(p.exists() for p in sockets.values()), timeout_s=10, describe="socket folders gone")
     assert m["status"] == "failed" and "worker died" in m["reason"], m
     assert len(kills) == 2
     wait_until(lambda: not _fleet_processes(out), timeout_s=10, describe="no member process left")

@@ -1,11 +1,12 @@
-"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID -- COMMAND...``.
+"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID [--remove DIR] -- COMMAND...``.
 
 The member (``tunnel-sim campaign``, its tunnel node, its DAQ, its analysis processes) runs in a session of its
 own, so that a signal to the fleet or its worker never reaches it half-way and so that it can be ended as one
 process group. This guard is the group's leader: it starts COMMAND in its group and waits for it; when the
 process that started it (the Dask worker, ``--parent``) is gone -- killed with SIGKILL, say, when nothing can
 clean up after it -- or when the guard is sent SIGTERM, SIGINT or SIGHUP, it kills the whole group, itself
-included. Its exit status is COMMAND's (or 128 + the signal that ended it).
+included, after removing DIR (the member's private Zenoh socket folder, which nobody else would remove then).
+Its exit status is COMMAND's (or 128 + the signal that ended it).
 
 Kept to the standard library and quick to start: it is on every member's path.
 """
@@ -13,6 +14,7 @@ Kept to the standard library and quick to start: it is on every member's path.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -22,14 +24,23 @@ POLL_S = 0.25
 """How often the guard looks for its parent, s."""
 
 
+_REMOVE: list[str] = []
+
+
 def _kill_group() -> None:
+    for folder in _REMOVE:
+        shutil.rmtree(folder, ignore_errors=True)
     os.killpg(os.getpgrp(), signal.SIGKILL)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    usage = "usage: python -m tunnel_sim.fleet.guard --parent PID [--remove DIR] -- COMMAND..."
+    if len(argv) >= 4 and argv[2] == "--remove":
+        _REMOVE.append(argv[3])
+        del argv[2:4]
     if len(argv) < 4 or argv[0] != "--parent" or argv[2] != "--":
-        print("usage: python -m tunnel_sim.fleet.guard --parent PID -- COMMAND...", file=sys.stderr)
+        print(usage, file=sys.stderr)
         return 2
     try:
         parent = int(argv[1])

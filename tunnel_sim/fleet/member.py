@@ -153,7 +153,10 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
     python = task.get("python") or sys.executable
     campaign = [python, "-m", "tunnel_sim.cli", "campaign", "--out", str(folder), "--seed", str(task["seed"]),
                 "--config", str(folder / "config.toml"), "--listen", endpoint] + list(task["campaign_args"])
-    cmd = [python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid()), "--"] + campaign
+    cmd = [python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid())]
+    if sock_dir is not None:
+        cmd += ["--remove", str(sock_dir)]
+    cmd += ["--"] + campaign
     log_path = folder / "member.log"
     deadline = time.monotonic() + float(task.get("timeout_s", 3600.0))
     try:
