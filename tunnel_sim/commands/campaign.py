@@ -39,10 +39,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="endpoint for the tunnel node to listen on (default: a free loopback port)")
     p.add_argument("--no-theory", action="store_true", help="skip the theory comparison")
     p.add_argument("--no-replay", action="store_true", help="skip the Rerun .rrd")
+    p.add_argument("--no-analysis", action="store_true",
+                   help="fly and record only: no theory, calibration, report or .rrd (summary.json has the timings)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output directory (default: a new recordings/<YYYY-MM-DD>_<rig>_campaign-seed<N>/, "
                         "suffixed _2, _3... rather than reusing one)")
     p.add_argument("--force", action="store_true", help="overwrite a previous campaign's recording in --out")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="fly the angles as members on a local Dask cluster of N workers and merge them into "
+                            "--out (tunnel_sim.fleet.split_campaign); the theory runs on the cluster too")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                       help="the same on an existing Dask scheduler (--out on a file system its workers see)")
     p.set_defaults(func=run)
 
 
@@ -83,13 +91,22 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out is not None else _default_out_dir(rigs, args.seed)
     opts = CampaignOptions(plan=plan, out_dir=out_dir, rigs=rigs, fast=not args.realtime, model=args.model,
                            config=cfg if args.config == "-" else args.config, seed=args.seed, node_listen=args.listen, theory=not args.no_theory,
-                           replay=not args.no_replay, force=args.force, theory_flutter_model=args.model)
+                           replay=not args.no_replay, force=args.force, theory_flutter_model=args.model,
+                           analysis=not args.no_analysis)
     n_dwells = len(plan.alphas_deg) * len(plan.speeds_mps)
     print(f"campaign: {len(plan.alphas_deg)} angle(s) x {len(plan.speeds_mps)} speed(s) = {n_dwells} dwells of "
           f"{plan.dwell_s:g} s, {plan.duration_s:.0f} s simulated, {args.model} aerodynamics, "
           f"{'real-time' if args.realtime else 'fast'} clock", file=sys.stderr)
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise SystemExit(f"tunnel-sim campaign: --workers must be between 1 and 1024, got {args.workers}")
     try:
-        res = run_campaign(opts, log=lambda m: print(m, file=sys.stderr, flush=True))
+        if args.workers is not None or args.scheduler is not None:
+            from tunnel_sim.fleet.split_campaign import run_split_campaign
+
+            res = run_split_campaign(opts, args.workers, args.scheduler,
+                                     log=lambda m: print(m, file=sys.stderr, flush=True))
+        else:
+            res = run_campaign(opts, log=lambda m: print(m, file=sys.stderr, flush=True))
     except CampaignError as exc:
         print(f"tunnel-sim campaign: {exc}", file=sys.stderr)
         return 1
