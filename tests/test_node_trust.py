@@ -276,7 +276,8 @@ def _ask_all(client, rig: str, payloads: list[bytes], timeout_s: float = 30.0) -
         got = [r for r in handler]
         assert len(got) == 1 and got[0].ok is not None, (payload[:60], got)
         data = got[0].ok.payload.to_bytes()
-        assert len(data) <= 600, data[:200]  # bounded whatever the payload held
+        # bounded whatever the payload held (the full state with the interlock fields is about 610 bytes)
+        assert len(data) <= 800, data[:200]
         replies.append(wire.decode_reply(data))
     return replies
 
@@ -302,6 +303,10 @@ def test_fuzz_killers_then_the_node_still_answers_and_publishes(fuzzed_node):
     node.wait_block(client, before + 2)
     wait_until(lambda: len([k for k, _ in node.node.sent if k == wire.sensor_key(rig, "strain")]) > published,
                describe="new strain blocks after the hostile payloads")
+    if cmd(client, rig, "status")["state"]["estop_latched"]:
+        # the fuzz above may have pressed the emergency stop: it stays latched until an operator resets it,
+        # which the node allows once the brake has stopped the fan
+        wait_until(lambda: cmd(client, rig, "reset")["ok"], describe="the emergency stop reset after the brake")
     assert cmd(client, rig, "set_speed", speed_mps=20.0)["state"]["speed_set_mps"] == 20.0
     # What the refused commands put in the recording is bounded: no event above a few kB.
     events = [len(b) for k, b in node.node.sent if k == wire.event_key(rig)]
