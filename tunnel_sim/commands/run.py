@@ -47,6 +47,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, default=None, metavar="U", help="start the tunnel at t = 0 with this set point, m/s")
     p.add_argument("--alpha", type=float, default=None, metavar="DEG", help="root angle of attack at t = 0, deg")
     p.add_argument("--fast", action="store_true", help="fast mode: as fast as possible (default: real time)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="step only up to the hold time that the node's run_until command sets (starts at 0 s): a "
+                        "controller commanding the rig while it is held gets every command at the boundary it chose")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="end the run at this simulation time, s")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the turbulence and sensor noise (default 0)")
     p.add_argument("--script", default=None, metavar="FILE",
@@ -117,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"tunnel-sim run: model ready in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
         node = TunnelNode(session, sim, rig=args.rig, node_name=node_name, fast=args.fast,
                           duration_s=args.duration, script=script, run_id=args.run_id,
-                          wait_subscriber_s=args.wait_subscriber, allow_other_nodes=explicit_node)
+                          wait_subscriber_s=args.wait_subscriber, allow_other_nodes=explicit_node,
+                          lockstep=args.lockstep)
     except RigInUse as exc:
         session.close()
         print(f"tunnel-sim run: {exc}", file=sys.stderr)

@@ -26,6 +26,14 @@ sample timestamps and in RunInfo's ``start_wall_time_ns``/``fast_mode``). Comman
 the next boundary after their arrival, which depends on the wall clock; each applied command is recorded as an
 event with its simulation time, so a run can be reproduced by turning those events into a script.
 
+Lockstep (``lockstep=True``, ``tunnel-sim run --fast --lockstep``): the node steps only while the simulation
+time is below a *hold* time, which starts at 0 and is moved on by the node's own action ``run_until``
+(``{"action": "run_until", "until_s": T}``, :data:`LOCKSTEP_COMMANDS`); at the hold it waits for commands
+(answering them, keeping its liveliness) instead of stepping. A controller that commands the rig only while
+it is held (the clearance campaign: fly a dwell, analyse it, choose the next) thus has every command applied
+at the boundary it chose, whatever the wall clock did, and the run stays as reproducible as a scripted one.
+``run_until`` is recorded as a ``command`` event like the others; without ``lockstep`` it is refused.
+
 Real-time bookkeeping: a block is *late* when its computation ends after its wall deadline (lateness = that
 delay, s) and an *overrun* is a late block; the schedule is not shifted (a late node catches up if it can). The
 ``status`` reply carries ``clock`` with the block count, overruns and the lateness distribution.
@@ -54,7 +62,13 @@ from tunnel_sim.node.commands import ScriptCommand, boundary_index, dispatch
 from tunnel_sim.rig.blocks import BlockOutput, EventData, SensorBlockData, StateData, TruthBlockData
 from tunnel_sim.rig.simulation import RigSimulation
 
-__all__ = ["ClockStats", "DATA_CONGESTION_CONTROL", "RigInUse", "TunnelNode", "rig_holders", "wait_for_connection", "WITHHELD_KEYS", "published_config_toml", "sensor_message", "truth_message", "state_message", "event_message"]
+__all__ = ["LOCKSTEP_COMMANDS", "ClockStats", "DATA_CONGESTION_CONTROL", "RigInUse", "TunnelNode", "rig_holders", "wait_for_connection", "WITHHELD_KEYS", "published_config_toml", "sensor_message", "truth_message", "state_message", "event_message"]
+
+
+LOCKSTEP_COMMANDS: dict[str, dict[str, str]] = {
+    "run_until": {"until_s": "simulation time to step to, then hold (lockstep nodes only), s"},
+}
+"""The node's own actions beside :data:`daq.wire.COMMAND_PARAMS` (the clock of a lockstep node)."""
 
 
 def sensor_message(rig: str, run_id: str, b: SensorBlockData, range_v: float, resolution_v: float, bits: int):
@@ -226,6 +240,8 @@ class TunnelNode:
     allow_other_nodes : bool
         Start even if another node (another name) holds the rig's liveliness token: the node was given an
         explicit identity (``--node``). A node whose own token ``vwt/<rig>/alive/<node>`` is held never starts.
+    lockstep : bool
+        Step only up to the hold time set by ``run_until`` (starts at 0 s); see the module docstring.
 
     Raises
     ------
@@ -236,7 +252,7 @@ class TunnelNode:
     def __init__(self, session: zenoh.Session, sim: RigSimulation, rig: str = "default", node_name: str = "tunnel",
                  fast: bool = False, duration_s: float | None = None, script: list[ScriptCommand] | None = None,
                  run_id: str | None = None, wait_subscriber_s: float = 0.0, keep_sent: bool = False,
-                 allow_other_nodes: bool = False) -> None:
+                 allow_other_nodes: bool = False, lockstep: bool = False) -> None:
         wire.validate_name(rig)
         wire.validate_name(node_name, "node")
         check_rig_free(session, rig, node_name, allow_other_nodes)
@@ -269,6 +285,8 @@ class TunnelNode:
         self.run_queryable = s.declare_queryable(wire.run_key(rig), self._on_run_query)
         self.token = s.liveliness().declare_token(wire.alive_key(rig, node_name))
         self.commands_applied = 0
+        self.lockstep = bool(lockstep)
+        self.hold_until_s = 0.0
 
     # ------------------------------------------------------------------ run info
     def _run_info(self):
@@ -345,12 +363,63 @@ class TunnelNode:
             payload = query.payload.to_bytes() if query.payload is not None else None
             if self.sim.finished:
                 reply = wire.encode_reply_error("refused: the run has ended (end_run); the node is shutting down")
+            elif (until := self._run_until_of(payload)) is not None:
+                reply = self._run_until(until)
+                self.commands_applied += 1
             else:
-                reply, _ = dispatch(self.sim, payload, {"clock": self.clock_summary(), "run_id": self.run_id})
+                extra = {"clock": self.clock_summary(), "run_id": self.run_id}
+                if self.lockstep:
+                    extra["lockstep"] = {"hold_until_s": self.hold_until_s, "held": self._held()}
+                reply, _ = dispatch(self.sim, payload, extra)
                 self.commands_applied += 1
             query.reply(wire.cmd_key(self.rig), reply, encoding=wire.JSON_ENCODING)
         finally:
             query.drop()
+
+    def _run_until_of(self, payload: bytes | None) -> float | str | None:
+        """``until_s`` of a ``run_until`` payload, an error text if it is a malformed one, None for any other."""
+        if not payload or b"run_until" not in payload:
+            return None
+        try:
+            action, params = wire.decode_command(payload, LOCKSTEP_COMMANDS)
+        except wire.CommandError as exc:
+            return "invalid: " + str(exc)[:200] if "unknown action" not in str(exc) else None
+        return params["until_s"] if action == "run_until" else None
+
+    def _run_until(self, until: float | str) -> bytes:
+        """Apply ``run_until``: move the hold on (lockstep only), record it as a command event."""
+        sim = self.sim
+        if isinstance(until, str):
+            error = until
+        elif not self.lockstep:
+            error = "refused: run_until needs a lockstep node (tunnel-sim run --lockstep)"
+        elif until < sim.time_s - 1e-9:
+            error = f"refused: run_until {until:g} s is before the simulation time {sim.time_s:g} s"
+        else:
+            self.hold_until_s = float(until)
+            sim.emit("command", f"run_until until_s={until:g}",
+                     {"action": "run_until", "params": {"until_s": float(until)}, "ok": True})
+            return wire.encode_reply_ok(self._lockstep_state())
+        sim.emit("command", f"run_until refused: {error}", {"action": "run_until", "ok": False, "error": error})
+        return wire.encode_reply_error(error)
+
+    def _lockstep_state(self) -> dict[str, Any]:
+        """The clock facts of a ``run_until`` reply: simulation time, hold time, whether the node is held."""
+        t = self.sim.time_s
+        return {"t_s": t, "hold_until_s": self.hold_until_s, "held": self._held(), "run_id": self.run_id,
+                "run_state": self.sim.run_state}
+
+    def _held(self) -> bool:
+        """A lockstep node at (or past) its hold time."""
+        return self.lockstep and self.sim.time_s >= self.hold_until_s - 1e-9
+
+    def _wait_for_command(self, poll_s: float = 0.002) -> None:
+        """Held: answer the queued commands, or wait ``poll_s`` (wall s) if there is none."""
+        query = self.cmd_queryable.try_recv()
+        if query is None:
+            time.sleep(poll_s)
+            return
+        self._answer(query)
 
     # ------------------------------------------------------------------ main loop
     def run(self, on_block: Callable[[BlockOutput], None] | None = None) -> dict[str, Any]:
@@ -383,6 +452,12 @@ class TunnelNode:
                 self._publish_events(sim.take_events())
                 if sim.finished:
                     break
+                if self._held():
+                    if self.stop_requested.is_set():
+                        sim.end_run()
+                    else:
+                        self._wait_for_command()
+                    continue
                 c0 = time.perf_counter()
                 out = sim.step_block()
                 compute = time.perf_counter() - c0
