@@ -86,14 +86,20 @@ def test_never_above_the_fraction_of_the_lowest_lower_bound():
             u = float(lb + rng.uniform(0, 10)) if rng.random() < 0.7 else None
             preds.append(MethodPrediction(m, u, None if u is None else (lb, 2 * u - lb), lb))
         d = next_action(CFG, flown(*speeds), preds)
-        lowest = min(p.lower_bound_90_mps for p in preds)
-        if d.action in ("dwell", "extend"):
-            assert d.speed_mps <= CFG.bound_fraction * lowest + 1e-9 or (d.action == "extend"
-                                                                          and d.speed_mps == speeds[-1])
-            assert d.speed_mps <= CFG.bound_fraction * lowest + 1e-9 or d.action == "extend"
+        guards = [p.lower_bound_90_mps for p in preds
+                  if p.flutter_speed_mps is not None or p.lower_bound_90_mps > speeds[-1]]
+        if not guards:
+            assert d.action != "dwell" or "blind" in d.reason
+            continue
+        lowest = min(guards)
         if d.action == "dwell":
+            assert d.speed_mps <= CFG.bound_fraction * lowest + 1e-9
             assert d.speed_mps > speeds[-1]
             assert d.speed_mps / CFG.speed_resolution_mps == pytest.approx(round(d.speed_mps / CFG.speed_resolution_mps))
+        if d.action == "extend":
+            res = CFG.speed_resolution_mps
+            allowed = math.floor(CFG.bound_fraction * lowest / res + 1e-9) * res
+            assert d.speed_mps == speeds[-1] and allowed < speeds[-1] + CFG.min_step_mps
 
 
 def test_methods_outside_the_list_are_not_read():
@@ -150,6 +156,17 @@ def test_without_a_crossing_the_bound_is_the_margin():
     d = next_action(CFG, flown(20, 24, 28), pred)
     assert d.action == "dwell" and d.predicted_mps is None and d.margin == pytest.approx(22 / 50)
     assert d.speed_mps == 32.0
+
+
+def test_a_bound_at_the_dwells_flown_without_a_crossing_is_not_a_guard():
+    demonstrated = [MethodPrediction(ZW, None, None, 28.0, "no crossing: stable up to 28 m/s")]
+    d = next_action(CFG, flown(20, 24, 28), demonstrated)
+    assert d.action == "dwell" and d.speed_mps == 32.0 and "blind" in d.reason
+    d = next_action(CFG, flown(16, 20, 24, 28, 32), demonstrated)
+    assert d.action == "stop" and "no crossing: stable up to 28" in d.reason
+    # with a crossing, a bound below the dwells flown holds the plan where it is
+    d = next_action(CFG, flown(20, 24, 28), [zw(30.0, 26.0, 34.0)])
+    assert d.action == "extend"
 
 
 @pytest.mark.parametrize("u_f, bias", [(40.0, 0.0), (40.0, 0.03), (40.0, -0.03), (30.0, 0.0), (55.0, 0.02)])

@@ -57,6 +57,9 @@ class CampaignOptions:
     analysis : bool
         Post-process the recording (theory, calibrate, flutter, report, .rrd); False: fly and record only,
         summary.json holding the run's timings and notes.
+    lockstep : bool
+        Start the node with ``--lockstep`` (it steps only up to the hold its ``run_until`` sets): the
+        clearance plan commands it dwell by dwell.
     """
 
     plan: CampaignPlan
@@ -74,6 +77,7 @@ class CampaignOptions:
     force: bool = False
     node_timeout_s: float = 3600.0
     analysis: bool = True
+    lockstep: bool = False
 
 
 @dataclass

@@ -134,6 +134,8 @@ class _Processes:
                                        "--run-id", run_id_of(rig, opts.seed + i)]
         if opts.fast:
             cmd.append("--fast")
+        if opts.lockstep:
+            cmd.append("--lockstep")
         if opts.config:
             cmd += ["--config", str(opts.config)]
         for ep in self.endpoints[rig]:

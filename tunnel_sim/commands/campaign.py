@@ -51,6 +51,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                             "--out (tunnel_sim.fleet.split_campaign); the theory runs on the cluster too")
     where.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                        help="the same on an existing Dask scheduler (--out on a file system its workers see)")
+    p.add_argument("--clearance", action="store_true",
+                   help="fly the clearance plan: after each dwell identify the modes, predict the flutter speed and "
+                        "choose the next speed from the prediction (never above a fraction of its 90 %% lower "
+                        "bound); stop when the predicted margin is small or the interval narrow. Writes "
+                        "clearance.json (which speeds were flown and why) and the plan table in the report")
+    p.add_argument("--clearance-config", default=None, metavar="FILE",
+                   help="TOML with a [clearance] table: the plan's parameters (default: the documented defaults)")
     p.set_defaults(func=run)
 
 
@@ -63,8 +70,60 @@ def _default_out_dir(rigs: tuple[str, ...], seed: int) -> Path:
     return claim_directory(RECORDINGS_DIR, campaign_name(rigs, seed, datetime.date.today()))
 
 
+def _refuse(message: str) -> int:
+    print(f"tunnel-sim campaign: {message}", file=sys.stderr)
+    return 2
+
+
+def _run_clearance(args: argparse.Namespace) -> int:
+    """``--clearance``: the plan chooses the speeds and the dwells; the angles, seed, configuration, model and
+    outputs are as for the other plans."""
+    from tunnel_sim.campaign import QUICK_PLAN, CampaignError, CampaignOptions
+    from tunnel_sim.campaign.clearance.flight import run_clearance_campaign
+    from tunnel_sim.campaign.clearance.settings import load_clearance_config
+    from tunnel_sim.config_toml import load_config
+
+    for flag, given in (("--paper", args.paper), ("--speeds", args.speeds), ("--dwell", args.dwell is not None),
+                        ("--realtime", args.realtime), ("--workers", args.workers is not None),
+                        ("--scheduler", args.scheduler is not None)):
+        if given:
+            return _refuse(f"{flag} does not go with --clearance (the plan chooses the speeds and dwells, on "
+                           f"the fast clock, one angle after the other)")
+    rigs = tuple(r.strip() for r in args.rigs.split(",") if r.strip())
+    if len(rigs) != 1:
+        return _refuse("--clearance flies one rig")
+    cfg = load_config(args.config)
+    plan_cfg = load_clearance_config(args.clearance_config)
+    plan = QUICK_PLAN
+    if args.alphas:
+        try:
+            plan = dataclasses.replace(plan, alphas_deg=tuple(parse_list(args.alphas, "--alphas")))
+        except ValueError as exc:
+            return _refuse(str(exc))
+    bad = [a for a in plan.alphas_deg if not cfg.mount.alpha_min_deg <= a <= cfg.mount.alpha_max_deg]
+    if bad:
+        return _refuse(f"angles {bad} are outside the mount's range [{cfg.mount.alpha_min_deg:g}, "
+                       f"{cfg.mount.alpha_max_deg:g}] deg")
+    out_dir = Path(args.out) if args.out is not None else _default_out_dir(rigs, args.seed)
+    opts = CampaignOptions(plan=plan, out_dir=out_dir, rigs=rigs, fast=True, model=args.model, config=args.config,
+                           seed=args.seed, node_listen=args.listen, theory=not args.no_theory,
+                           replay=not args.no_replay, force=args.force, theory_flutter_model=args.model)
+    print(f"campaign: clearance plan, {len(plan.alphas_deg)} angle(s), {args.model} aerodynamics, fast clock in "
+          f"lockstep", file=sys.stderr)
+    try:
+        res = run_clearance_campaign(opts, plan_cfg, log=lambda m: print(m, file=sys.stderr, flush=True))
+    except CampaignError as exc:
+        print(f"tunnel-sim campaign: {exc}", file=sys.stderr)
+        return 1
+    return _print_outcome(res)
+
+
 def run(args: argparse.Namespace) -> int:
-    from tunnel_sim.campaign import PAPER_PLAN, QUICK_PLAN, CampaignError, CampaignOptions, format_summary, run_campaign
+    if args.clearance:
+        return _run_clearance(args)
+    if args.clearance_config:
+        return _refuse("--clearance-config needs --clearance")
+    from tunnel_sim.campaign import PAPER_PLAN, QUICK_PLAN, CampaignError, CampaignOptions, run_campaign
     from tunnel_sim.config_toml import load_config
 
     base = PAPER_PLAN if args.paper else QUICK_PLAN
@@ -110,6 +169,13 @@ def run(args: argparse.Namespace) -> int:
     except CampaignError as exc:
         print(f"tunnel-sim campaign: {exc}", file=sys.stderr)
         return 1
+    return _print_outcome(res)
+
+
+def _print_outcome(res) -> int:
+    """The summary, the outputs and the exit code of a finished campaign."""
+    from tunnel_sim.campaign import format_summary
+
     if res.summary:
         print("\nflutter onset per angle: measured (this campaign) and predicted (theory)")
         print(format_summary(res.summary))

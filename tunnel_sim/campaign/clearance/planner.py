@@ -4,7 +4,9 @@ Envelope expansion as flight-flutter testing does it, one angle at a time:
 
 1. **Blind build-up.** While no prediction method gives a 90 % lower bound on the flutter speed, the plan
    flies ``start_speed_mps`` then steps of ``blind_step_mps``, at most ``blind_dwells`` dwells; if there is
-   still no bound then, it stops (it never goes on without one).
+   still no bound then, it stops (it never goes on without one). A method that sees no crossing counts as a
+   bound only when its lower bound lies above the dwells flown (a bound at the highest dwell flown is
+   demonstrated stability, not a prediction of the boundary).
 2. **Guarded steps.** With a bound, the next speed is the last one plus ``step_gain`` times the distance to
    the predicted flutter speed ``U_p`` (the first method of ``methods`` that sees a crossing), clipped to
    ``[min_step_mps, max_step_mps]``: steps shrink as the predicted margin ``m = (U_p - U_last) / U_p``
@@ -228,7 +230,12 @@ def next_action(cfg: ClearancePlanConfig, dwells: Sequence[FlownDwell], predicti
     last = dwells[-1]
     u_last = last.speed_mps
     used = {p.method: p for p in predictions if p.method in cfg.methods}
-    bounds = [(p.lower_bound_90_mps, m) for m, p in used.items() if _finite(p.lower_bound_90_mps)]
+    top = max(d.speed_mps for d in dwells)
+    # a method's lower bound guards the next step when it comes with a crossing, or (no crossing) when it
+    # says more than the dwells flown: a bound at the highest dwell flown is demonstrated stability, not a
+    # prediction of the boundary
+    bounds = [(p.lower_bound_90_mps, m) for m, p in used.items() if _finite(p.lower_bound_90_mps)
+              and (_finite(p.flutter_speed_mps) or p.lower_bound_90_mps > top + 1e-6)]  # type: ignore[operator]
     crossing = next((used[m] for m in cfg.methods if m in used and _finite(used[m].flutter_speed_mps)), None)
     if not bounds:
         if len(dwells) >= cfg.blind_dwells:
@@ -284,7 +291,8 @@ def next_action(cfg: ClearancePlanConfig, dwells: Sequence[FlownDwell], predicti
     if used_s + dwell > budget_s:
         return Decision("stop", None, 0.0, f"{what}; the next dwell ({dwell:.0f} s at {u_next:g} m/s) would pass "
                                            f"the {cfg.max_minutes_per_angle:g} min budget", **facts)
-    limited = "the guard" if u_next < u_last + step - cfg.speed_resolution_mps else "the step rule"
+    limited = "the guard" if cap < u_last + step else "the tunnel's top speed" if speed_max_mps < u_last + step \
+        else "the step rule"
     return Decision("dwell", u_next, dwell,
                     f"{what}, margin {100 * margin:.1f} %; step {u_next - u_last:g} m/s set by {limited} "
                     f"(cap {cap:.2f} m/s), dwell {dwell:.0f} s", **facts)
