@@ -9,7 +9,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from analysis.calibration.records import calibrate_recording
 from analysis.clearance.records import dwell_channels, load_record
