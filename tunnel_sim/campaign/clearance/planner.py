@@ -36,8 +36,9 @@ from tunnel_sim.config import ConfigError
 
 __all__ = ["ClearancePlanConfig", "FlownDwell", "MethodPrediction", "Decision", "next_action", "PREDICTION_METHODS"]
 
-PREDICTION_METHODS = ("zimmerman_weissenburger", "arma_jury", "damping_extrapolation")
-"""The methods of ``analysis.prediction`` the plan reads, in the order it prefers their flutter speed."""
+PREDICTION_METHODS = ("zimmerman_weissenburger", "arma_jury", "damping_extrapolation", "noiray_envelope")
+"""The methods of ``analysis.prediction`` the plan reads, in the order it prefers their flutter speed (the
+envelope test last: it sees a crossing only once a flown dwell is an LCO, and then the margin is negative)."""
 
 
 @dataclass(frozen=True)
