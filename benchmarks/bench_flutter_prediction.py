@@ -110,14 +110,15 @@ def _paper_predictions(where: Path) -> list[dict]:
     return list(angles[0].get("predictions", [])) if angles else []
 
 
-def fly(member: Member, out: Path, model: str) -> dict:
+def fly(member: Member, out: Path, model: str, clearance_config: str | None = None) -> dict:
     """Fly one member and return its record (predictions, speeds flown, simulated time), or its error."""
     alpha, _ = CASES[member.case]
     where = out / "runs" / member.name
     args = ["campaign", "--alphas", str(alpha), "--model", model, "--seed", str(member.seed), "--config",
             str(case_config(out, member.case)), "--no-theory", "--no-replay", "--rigs", member.rig, "--out",
             str(where), "--force"]
-    args.append("--paper" if member.plan == "paper" else "--clearance")
+    args += ["--paper"] if member.plan == "paper" else ["--clearance"] + (
+        ["--clearance-config", clearance_config] if clearance_config else [])
     t0 = time.perf_counter()
     proc = None
     for _attempt in range(2):  # a port taken between its choice and the node's bind: fly it again
@@ -209,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", choices=("rom", "full"), default="rom", help="aerodynamics of the node (default rom)")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {', '.join(CASES)}")
     ap.add_argument("--plans", default=",".join(PLANS), help="paper,clearance or one of them")
+    ap.add_argument("--clearance-config", default=None, metavar="FILE",
+                    help="a [clearance] TOML for the clearance plan (default: the plan's documented defaults)")
     ap.add_argument("--out", default="/tmp/bench_flutter_prediction", help="working folder (kept, resumable)")
     args = ap.parse_args(argv)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
@@ -235,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {pool.submit(fly, m, out, args.model): m for m in todo}
+        futures = {pool.submit(fly, m, out, args.model, args.clearance_config): m for m in todo}
         for fut in as_completed(futures):
             m = futures[fut]
             rec = fut.result()

@@ -83,10 +83,10 @@ def test_clearance_loop_on_loopback_records_one_coherent_campaign(tmp_path):
         assert rows[0]["speed_mps"] == 18.0 and rows[-1]["action"] == "stop" and angle["stop_reason"]
         speeds = [r["speed_mps"] for r in rows if r["action"] == "dwell"]
         assert max(speeds) < U_DOUBLE and speeds == sorted(speeds)
-        # the guard: no dwell above 0.95 x the lower bound it was decided with
+        # the guard: no dwell above the fraction of the lower bound it was decided with
         for r in rows:
             if r["action"] == "dwell" and r["lower_bound_mps"] is not None:
-                assert r["speed_mps"] <= 0.95 * r["lower_bound_mps"] + 1e-9
+                assert r["speed_mps"] <= cfg.bound_fraction * r["lower_bound_mps"] + 1e-9
         flown[angle["alpha_deg"]] = (speeds, angle)
     # the recording holds the same campaign: one run, its dwells at the set points flown, in time order
     rec = load_recording(out / "recording.mcap")

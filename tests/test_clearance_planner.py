@@ -14,7 +14,8 @@ from tunnel_sim.campaign.clearance.planner import (ClearancePlanConfig, FlownDwe
 from tunnel_sim.campaign.clearance.settings import clearance_config_from_dict, load_clearance_config
 from tunnel_sim.config import ConfigError
 
-CFG = ClearancePlanConfig()
+CFG = ClearancePlanConfig(bound_fraction=0.95)
+"""The rules' numbers below are worked out for a guard of 0.95 (the rules are the same for any fraction)."""
 ZW = "zimmerman_weissenburger"
 
 
@@ -180,12 +181,23 @@ def test_closed_loop_with_the_double_never_reaches_its_flutter_speed(u_f, bias):
     assert sum(d.duration_s for d in dwells) <= 60 * CFG.max_minutes_per_angle
 
 
+def test_the_default_guard_is_the_airworthiness_margin_and_holds_in_the_closed_loop():
+    default = ClearancePlanConfig()
+    assert default.bound_fraction == pytest.approx(1 / 1.15)
+    for u_f, bias in ((40.0, 0.0), (40.0, 0.05), (30.0, -0.03)):
+        dwells, decisions = fly(default, DoublePredictor(u_f, bias))
+        top = max(d.speed_mps for d in dwells)
+        assert 0.7 * u_f < top < u_f / 1.15 * (1 + bias) + 1e-9, [d.reason for d in decisions]
+
+
 def test_config_from_toml(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text('[clearance]\nstart_speed_mps = 20\nmethods = ["arma_jury"]\nmax_extensions = 1\n')
     cfg = load_clearance_config(p)
     assert cfg.start_speed_mps == 20.0 and cfg.methods == ("arma_jury",) and cfg.max_extensions == 1
     assert load_clearance_config(None) == ClearancePlanConfig()
+    p.write_text('[clearance]\nbound_fraction = 0.95\n')
+    assert load_clearance_config(p).bound_fraction == 0.95
     for text, key in (('[clearance]\nbogus = 1\n', "clearance.bogus"),
                       ('[clearance]\nbound_fraction = 1.5\n', "clearance.bound_fraction"),
                       ('[clearance]\ndwell_s = "long"\n', "clearance.dwell_s"),

@@ -41,6 +41,11 @@ PREDICTION_METHODS = ("zimmerman_weissenburger", "arma_jury", "damping_extrapola
 envelope test last: it sees a crossing only once a flown dwell is an LCO, and then the margin is negative)."""
 
 
+AIRWORTHINESS_FRACTION = 1.0 / 1.15
+"""The default guard fraction: the airworthiness rules' flutter margin (freedom from flutter up to 1.15 times
+the design dive speed, e.g. CS/FAR 25.629), so the plan flies at most the lower bound divided by 1.15."""
+
+
 @dataclass(frozen=True)
 class ClearancePlanConfig:
     """Parameters of the clearance plan (TOML table ``[clearance]``, see :mod:`.settings`).
@@ -54,7 +59,8 @@ class ClearancePlanConfig:
     blind_dwells : int
         Most dwells flown without a lower bound; then the plan stops.
     bound_fraction : float
-        The next speed is never above this fraction of the lowest current 90 % lower bound.
+        The next speed is never above this fraction of the lowest current 90 % lower bound (default 1 / 1.15,
+        :data:`AIRWORTHINESS_FRACTION`).
     step_gain : float
         The step is this fraction of the distance to the predicted flutter speed.
     min_step_mps, max_step_mps : float
@@ -85,7 +91,7 @@ class ClearancePlanConfig:
     start_speed_mps: float = 16.0
     blind_step_mps: float = 4.0
     blind_dwells: int = 5
-    bound_fraction: float = 0.95
+    bound_fraction: float = AIRWORTHINESS_FRACTION
     step_gain: float = 0.5
     min_step_mps: float = 0.5
     max_step_mps: float = 4.0
