@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from analysis.calibration.records import calibrate_recording
-from analysis.clearance.records import dwell_channels, load_record
+from analysis.clearance.records import last_dwell, load_record
+from analysis.prediction.recording import dwell_channels
 from analysis.inputs.recording import AnalysisInputError
 from daq.recording.reader import load_recording
 from tunnel_sim.campaign import QUICK_PLAN, CampaignOptions
@@ -39,17 +40,17 @@ class RecordCheckingPredictor:
     def identify(self, record: Path, key: str) -> dict:
         rec = load_record(record)
         try:
-            ch = dwell_channels(rec, self.calibration)
+            dwell = last_dwell(rec)
+            y, _ = dwell_channels(rec.recording, self.calibration, dwell)
         except AnalysisInputError as exc:
             raise PredictorError(str(exc)) from None
         set_points = np.unique(rec.recording.tunnel.speed_set_mps[rec.recording.tunnel.running])
         assert set_points.size == 1, set_points  # one dwell per record, whatever was flown before
-        assert abs(ch.speed_mps - set_points[0]) < 0.3
-        assert ch.signals.shape[1] == 2 and np.all(np.std(ch.signals, axis=0) > 0)
-        if ch.end_s - ch.start_s < 3.0:
-            raise PredictorError("too short")
-        self.dwells[key] = (float(set_points[0]), ch.alpha_deg, ch.end_s - ch.start_s)
-        return {"identification": {"speed_mps": float(set_points[0]), "modes": []}, "settled_s": [ch.start_s, ch.end_s]}
+        assert abs(dwell.speed_mean_mps - set_points[0]) < 0.3
+        assert y.shape[1] == 2 and np.all(np.std(y, axis=0) > 0)
+        self.dwells[key] = (float(set_points[0]), dwell.alpha_deg, dwell.end_s - dwell.start_s)
+        return {"identification": {"speed_mps": float(set_points[0]), "modes": []},
+                "settled_s": [dwell.start_s, dwell.end_s]}
 
     def predict(self, alpha_deg: float) -> list[dict]:
         speeds = [u for u, a, _ in self.dwells.values() if abs(a - alpha_deg) < 0.05]

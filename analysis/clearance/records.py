@@ -1,5 +1,5 @@
 """A clearance campaign's dwell record (``.npz`` from :mod:`tunnel_sim.campaign.clearance.link`) as a
-:class:`~analysis.inputs.recording.Recording`, and a dwell's calibrated channels for the identification.
+:class:`~analysis.inputs.recording.Recording`, and its settled dwell.
 
 The record is a trust boundary: a file that is not such a record, lacks an array or holds the wrong shapes
 raises :class:`~analysis.inputs.recording.AnalysisInputError` naming the file and what is wrong.
@@ -15,12 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.calibration.factors import Calibration
 from analysis.inputs.recording import AnalysisInputError, Event, Recording, Signal, TunnelStateSeries
-from analysis.processing.conditioning import strain_to_tip_deflection, volts_to_velocity
-from analysis.processing.segmentation import find_dwells
+from analysis.processing.segmentation import Dwell, find_dwells
 
-__all__ = ["DwellRecord", "load_record", "dwell_channels", "DwellChannels"]
+__all__ = ["DwellRecord", "load_record", "last_dwell"]
 
 _ARRAYS = ("accelerometer_t", "accelerometer_v", "strain_t", "strain_v", "state_t", "state_speed_set",
            "state_speed", "state_alpha", "state_rho", "state_running", "events_json", "config_toml", "run_info_json",
@@ -79,56 +77,19 @@ def load_record(path: str | Path) -> DwellRecord:
     return DwellRecord(rec, rho)
 
 
-@dataclass(frozen=True)
-class DwellChannels:
-    """A dwell's calibrated channels for :func:`analysis.prediction.identify_dwell`.
-
-    Attributes
-    ----------
-    signals : ndarray, shape (n, 2)
-        Accelerometer velocity (m/s) and strain-gauge tip deflection (m), settled part only.
-    sample_rate_hz : float
-    speed_mps, alpha_deg, air_density_kg_m3 : float
-        Mean actual speed, angle and mean air density of the settled part.
-    start_s, end_s : float
-        The settled interval, s.
-    """
-
-    signals: np.ndarray
-    sample_rate_hz: float
-    speed_mps: float
-    alpha_deg: float
-    air_density_kg_m3: float
-    start_s: float
-    end_s: float
-
-
-def dwell_channels(record: DwellRecord, calibration: Calibration, settle_s: float = 5.0) -> DwellChannels:
-    """The last settled dwell of a record (the segmentation of ``analysis report``), calibrated.
+def last_dwell(record: DwellRecord, settle_s: float = 5.0) -> Dwell:
+    """The record's last settled dwell (the segmentation of ``analysis report``).
 
     Raises
     ------
     AnalysisInputError
-        No settled dwell, a missing channel, a gap.
+        No tunnel state, or no settled dwell in the record.
     """
     rec = record.recording
-    if rec.tunnel is None or rec.accelerometer_v is None or rec.strain_v is None:
-        raise AnalysisInputError(f"{rec.source}: the record lacks a channel or the tunnel state")
+    if rec.tunnel is None:
+        raise AnalysisInputError(f"{rec.source}: the record has no tunnel state")
     dwells = find_dwells(rec.tunnel, rec.events, settle_s=settle_s)
     if not dwells:
         raise AnalysisInputError(f"{rec.source}: no settled dwell (the fan did not reach its set point, or the "
                                  f"dwell is shorter than the settling time)")
-    d = dwells[-1]
-    acc, fs = rec.accelerometer_v.between(d.start_s, d.end_s).uniform_values()
-    strain, fs2 = rec.strain_v.between(d.start_s, d.end_s).uniform_values()
-    n = min(acc.size, strain.size)
-    if abs(fs - fs2) > 1e-6 * fs or n < 16:
-        raise AnalysisInputError(f"{rec.source}: the two channels disagree in rate or are too short")
-    velocity = volts_to_velocity(acc[:n], calibration.accelerometer_sensitivity_v_per_mps)
-    tip = np.asarray(strain_to_tip_deflection(strain[:n], calibration.strain_baseline_v,
-                                              calibration.strain_factor_m_per_v))
-    t = rec.tunnel.times_s
-    inside = (t >= d.start_s) & (t < d.end_s)
-    rho = float(np.mean(record.air_density_kg_m3[inside])) if np.any(inside) else float(record.air_density_kg_m3[-1])
-    return DwellChannels(np.column_stack([velocity, tip]), fs, d.speed_mean_mps, d.alpha_deg, rho, d.start_s,
-                         d.end_s)
+    return dwells[-1]

@@ -5,9 +5,10 @@
 - ``{"op": "calibrate", "record": PATH}`` -> ``{"ok": true, "calibration": {...}}``: the calibration records
   (piston, static load) as ``analysis calibrate`` does it (:func:`analysis.calibration.records.calibrate_recording`);
 - ``{"op": "identify", "record": PATH, "key": K}`` -> ``{"ok": true, "identification": {...}, "settled_s":
-  [t0, t1]}``: the record's last settled dwell (the segmentation of ``analysis report``), calibrated, both
-  channels, identified by :func:`analysis.prediction.identify_dwell`; kept under ``K`` (a later record with
-  the same key, the dwell extended, replaces it);
+  [t0, t1]}``: the record's settled dwell (the segmentation of ``analysis report``), calibrated, both
+  channels, identified; kept under ``K`` (a later record with
+  the same key, the dwell extended, replaces it) — :func:`analysis.prediction.recording.identify_recording`,
+  the identification of ``analysis predict-flutter``;
 - ``{"op": "predict", "alpha_deg": A}`` -> ``{"ok": true, "predictions": [...]}``: every method of
   :func:`analysis.prediction.predict_flutter` on the dwells kept at that angle;
 - ``{"op": "quit"}`` ends the process.
@@ -27,7 +28,7 @@ from typing import IO, Any
 from analysis.calibration.factors import Calibration
 from analysis.calibration.io import calibration_to_dict
 from analysis.calibration.records import calibrate_recording
-from analysis.clearance.records import dwell_channels, load_record
+from analysis.clearance.records import last_dwell, load_record
 from analysis.inputs.recording import AnalysisInputError
 
 __all__ = ["ClearanceAnalyst", "serve", "main", "MAX_REQUEST_CHARS"]
@@ -68,15 +69,21 @@ class ClearanceAnalyst:
         return {"calibration": calibration_to_dict(self.calibration)}
 
     def identify(self, record: str, key: str) -> dict[str, Any]:
-        from analysis.prediction import identify_dwell
+        from analysis.prediction.recording import identify_recording
 
         if self.calibration is None:
             raise AnalysisInputError("identify before calibrate: the dwells are identified from calibrated signals")
-        ch = dwell_channels(load_record(record), self.calibration)
+        rec = load_record(record)
+        dwell = last_dwell(rec)
         self.dwells.pop(key, None)
-        ident = identify_dwell(ch.signals, ch.sample_rate_hz, ch.speed_mps, ch.alpha_deg, ch.air_density_kg_m3)
-        self.dwells[key] = ident
-        return {"identification": ident.to_json(), "settled_s": [ch.start_s, ch.end_s]}
+        # the identification of ``analysis predict-flutter``: the same segmentation, channels and settings
+        found, skipped = identify_recording(rec.recording, self.calibration)
+        mine = [d for d in found if abs(d.speed_mps - dwell.speed_set_mps) < 1e-6]
+        if not mine:
+            why = "; ".join(s.reason for s in skipped) or "no dwell identified"
+            raise AnalysisInputError(f"dwell at {dwell.speed_set_mps:g} m/s not identified: {why}")
+        self.dwells[key] = mine[-1]
+        return {"identification": mine[-1].to_json(), "settled_s": [dwell.start_s, dwell.end_s]}
 
     def predict(self, alpha_deg: float) -> dict[str, Any]:
         from analysis.prediction import predict_flutter
