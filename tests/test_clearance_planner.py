@@ -82,13 +82,13 @@ def test_never_above_the_fraction_of_the_lowest_lower_bound():
     for _ in range(2000):
         speeds = np.sort(rng.uniform(10, 40, rng.integers(1, 8)))
         preds = []
-        for m in ("zimmerman_weissenburger", "arma_jury", "damping_extrapolation"):
+        for m in ("zimmerman_weissenburger", "arma_jury", "damping_extrapolation", "noiray_envelope"):
             lb = float(rng.uniform(15, 60))
             u = float(lb + rng.uniform(0, 10)) if rng.random() < 0.7 else None
             preds.append(MethodPrediction(m, u, None if u is None else (lb, 2 * u - lb), lb))
         d = next_action(CFG, flown(*speeds), preds)
-        guards = [p.lower_bound_90_mps for p in preds
-                  if p.flutter_speed_mps is not None or p.lower_bound_90_mps > speeds[-1]]
+        guards = [p.lower_bound_90_mps for p in preds if p.method in CFG.methods
+                  and (p.flutter_speed_mps is not None or p.lower_bound_90_mps > speeds[-1])]
         if not guards:
             assert d.action != "dwell" or "blind" in d.reason
             continue
@@ -101,6 +101,13 @@ def test_never_above_the_fraction_of_the_lowest_lower_bound():
             res = CFG.speed_resolution_mps
             allowed = math.floor(CFG.bound_fraction * lowest / res + 1e-9) * res
             assert d.speed_mps == speeds[-1] and allowed < speeds[-1] + CFG.min_step_mps
+
+
+def test_the_damping_extrapolation_does_not_steer_by_default():
+    assert "damping_extrapolation" not in ClearancePlanConfig().methods
+    low = MethodPrediction("damping_extrapolation", 30.0, (29.0, 31.0), 29.0)
+    d = next_action(CFG, flown(20, 24, 28), [zw(50.0, 45.0), low])
+    assert d.action == "dwell" and d.lower_bound_mps == 45.0
 
 
 def test_methods_outside_the_list_are_not_read():

@@ -36,9 +36,12 @@ from tunnel_sim.config import ConfigError
 
 __all__ = ["ClearancePlanConfig", "FlownDwell", "MethodPrediction", "Decision", "next_action", "PREDICTION_METHODS"]
 
-PREDICTION_METHODS = ("zimmerman_weissenburger", "arma_jury", "damping_extrapolation", "noiray_envelope")
-"""The methods of ``analysis.prediction`` the plan reads, in the order it prefers their flutter speed (the
-envelope test last: it sees a crossing only once a flown dwell is an LCO, and then the margin is negative)."""
+PREDICTION_METHODS = ("zimmerman_weissenburger", "arma_jury", "noiray_envelope")
+"""The methods of ``analysis.prediction`` the plan reads by default, in the order it prefers their flutter
+speed (the envelope test last: it sees a crossing only once a flown dwell is an LCO, and then the margin is
+negative). The damping extrapolation is left out: the critical mode's damping first rises with speed and only
+then falls, so a curve through the low dwells crosses zero far too early and one through the middle ones far
+too late (+4 to +70 % on the model's exact roots); it is still predicted and reported, only not steered by."""
 
 
 AIRWORTHINESS_FRACTION = 1.0 / 1.15
