@@ -59,6 +59,15 @@ def load_record(path: str | Path) -> DwellRecord:
     except (json.JSONDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
         raise AnalysisInputError(f"{p}: its events, run info or configuration do not decode ({str(exc)[:120]})") \
             from None
+    try:
+        return _record(p, a, events, description, run_info)
+    except AnalysisInputError as exc:
+        raise AnalysisInputError(f"{p}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise AnalysisInputError(f"{p}: an array of the record cannot be used ({str(exc)[:120]})") from None
+
+
+def _record(p: Path, a: dict, events: tuple, description: dict, run_info: dict) -> DwellRecord:
     full_scale = float(a["full_scale_v"]) or None
 
     def signal(name: str) -> Signal | None:
@@ -71,7 +80,7 @@ def load_record(path: str | Path) -> DwellRecord:
                                   a["state_running"].astype(bool))
     rho = np.asarray(a["state_rho"], dtype=float)
     if rho.shape != a["state_t"].shape:
-        raise AnalysisInputError(f"{p}: {rho.size} air densities for {a['state_t'].size} state samples")
+        raise AnalysisInputError(f"{rho.size} air densities for {a['state_t'].size} state samples")
     rec = Recording(accelerometer_v=signal("accelerometer"), strain_v=signal("strain"), tunnel=state, events=events,
                     description={**description, "run_info": run_info}, source=str(p))
     return DwellRecord(rec, rho)
