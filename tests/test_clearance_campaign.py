@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from analysis.calibration.records import calibrate_recording
 from analysis.clearance.records import last_dwell, load_record
@@ -65,7 +66,9 @@ class RecordCheckingPredictor:
         pass
 
 
+@pytest.mark.slow
 def test_clearance_loop_on_loopback_records_one_coherent_campaign(tmp_path):
+    """Two angles flown by the loop (25-35 s on two shared cores; ``pytest -m slow tests/test_clearance_campaign.py``)."""
     plan = dataclasses.replace(QUICK_PLAN, alphas_deg=(0.0, 1.0), calibration_s=4.0, settle_s=4.0, spin_down_s=8.0)
     cfg = ClearancePlanConfig(start_speed_mps=18.0, blind_step_mps=4.0, dwell_s=18.0, max_dwell_s=24.0,
                               extension_s=6.0, max_extensions=1)
