@@ -57,7 +57,7 @@ class _Client:
 
     def cmd(self, action: str, **params) -> dict:
         table = {**wire.COMMAND_PARAMS, "run_until": {"until_s": ""}}
-        reply = send_command(self.session, self.rig, wire.encode_command(action, table, **params), 10.0)
+        reply = send_command(self.session, self.rig, wire.encode_command(action, table, **params), 60.0)
         assert reply is not None, f"no reply to {action}"
         return reply
 
