@@ -98,7 +98,8 @@ def test_clearance_loop_on_loopback_records_one_coherent_campaign(tmp_path):
     st = run.state
     for alpha, (speeds, angle) in flown.items():
         inside = (st.t_s >= angle["t_start_s"]) & (st.t_s < angle["t_stop_s"])
-        assert np.allclose(st.alpha_deg[inside], alpha)
+        slewed = inside & (st.t_s >= angle["t_start_s"] + 1.5)  # the mount turns at 1 deg/s
+        assert np.allclose(st.alpha_deg[slewed], alpha)
         assert sorted(set(np.round(st.speed_set_mps[inside], 6))) == speeds
     kinds = [e.text for e in run.events if e.kind == "command"]
     assert sum(t.startswith("run_until") for t in kinds) >= sum(len(a["rows"]) for a in doc["angles"])
