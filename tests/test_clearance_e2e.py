@@ -24,6 +24,7 @@ def _run(*args: str, timeout_s: float = 900.0) -> subprocess.CompletedProcess:
     (["--paper"], "--paper does not go with --clearance"),
     (["--speeds", "30:40:2"], "--speeds does not go with --clearance"),
     (["--realtime"], "--realtime does not go with --clearance"),
+    (["--workers", "2"], "--workers does not go with --clearance"),
     (["--rigs", "a,b"], "one rig"),
     (["--clearance-config", "/nonexistent.toml"], "cannot read"),
     (["--alphas", "40"], "outside the mount's range"),
