@@ -16,7 +16,7 @@ from analysis.clearance.records import last_dwell, load_record
 from analysis.prediction.recording import dwell_channels
 from analysis.inputs.recording import AnalysisInputError
 from daq.recording.reader import load_recording
-from tunnel_sim.campaign import QUICK_PLAN, CampaignOptions
+from tunnel_sim.campaign import QUICK_PLAN, CampaignError, CampaignOptions
 from tunnel_sim.campaign.clearance.analyst import PredictorError
 from tunnel_sim.campaign.clearance.flight import run_clearance_campaign
 from tunnel_sim.campaign.clearance.planner import ClearancePlanConfig
@@ -103,4 +103,29 @@ def test_clearance_loop_on_loopback_records_one_coherent_campaign(tmp_path):
         assert sorted(set(np.round(st.speed_set_mps[inside], 6))) == speeds
     kinds = [e.text for e in run.events if e.kind == "command"]
     assert sum(t.startswith("run_until") for t in kinds) >= sum(len(a["rows"]) for a in doc["angles"])
+    assert any(e.kind == "run_end" for e in run.events)
+
+
+class DyingPredictor(RecordCheckingPredictor):
+    """The analysis process dies at the second dwell."""
+
+    def identify(self, record: Path, key: str) -> dict:
+        if key.endswith("d02"):
+            raise CampaignError("the clearance analysis process ended (exit -9)")
+        return super().identify(record, key)
+
+
+@pytest.mark.slow
+def test_a_failed_analysis_ends_the_run_with_what_was_flown(tmp_path):
+    """The run fails in one line, the recording is closed and ``clearance.json`` holds the dwells flown
+    (``pytest -m slow tests/test_clearance_campaign.py``)."""
+    plan = dataclasses.replace(QUICK_PLAN, alphas_deg=(0.0,), calibration_s=4.0, settle_s=4.0, spin_down_s=8.0)
+    cfg = ClearancePlanConfig(start_speed_mps=18.0, dwell_s=18.0, max_dwell_s=24.0)
+    opts = CampaignOptions(plan=plan, out_dir=tmp_path / "c", model="rom", seed=5, theory=False, replay=False)
+    with pytest.raises(CampaignError, match="analysis process ended"):
+        run_clearance_campaign(opts, cfg, log=lambda m: None, predictor=DyingPredictor())
+    doc = json.loads((tmp_path / "c" / "clearance.json").read_text())
+    assert doc["ended"].startswith("failed: the clearance analysis process ended")
+    assert [r["speed_mps"] for r in doc["angles"][0]["rows"]] == [18.0, 22.0]
+    (run,) = load_recording(tmp_path / "c" / "recording.mcap").runs
     assert any(e.kind == "run_end" for e in run.events)

@@ -58,8 +58,12 @@ def _decision_row(alpha: float, index: int, decision, t_s: float) -> dict[str, A
 
 def fly_clearance(opts: CampaignOptions, cfg: ClearancePlanConfig, link: NodeLink, predictor: Predictor,
                   log: Callable[[str], None], speed_max_mps: float = math.inf,
-                  alive: Callable[[], str | None] | None = None) -> dict[str, Any]:
+                  alive: Callable[[], str | None] | None = None,
+                  doc: dict[str, Any] | None = None) -> dict[str, Any]:
     """Steps 2-4 of the module docstring on a started lockstep node; returns the plan document.
+
+    ``doc`` (optional) is filled as the plan goes, so that a caller keeps what was flown when the run fails or
+    is interrupted.
 
     Raises
     ------
@@ -68,7 +72,8 @@ def fly_clearance(opts: CampaignOptions, cfg: ClearancePlanConfig, link: NodeLin
     """
     plan = opts.plan
     records = Path(opts.out_dir) / RECORDS_DIR
-    doc: dict[str, Any] = {"config": clearance_config_to_dict(cfg), "channels": list(CHANNELS), "angles": []}
+    doc = {} if doc is None else doc
+    doc.update({"config": clearance_config_to_dict(cfg), "channels": list(CHANNELS), "angles": []})
     t = plan.calibration_end_s
     log(f"clearance: calibrations (piston, static load) until {t:g} s simulated ...")
     link.run_until(t, alive=alive)
@@ -225,8 +230,8 @@ def run_clearance_campaign(opts: CampaignOptions, cfg: ClearancePlanConfig, log:
         if predictor is None:
             predictor = ServicePredictor(out / "clearance-analysis.log")
         link.command("status", timeout_s=120.0)
-        doc = fly_clearance(opts, cfg, link, predictor, log, speed_max,
-                            alive=lambda: _check_processes(procs, math.inf)[0])
+        fly_clearance(opts, cfg, link, predictor, log, speed_max, alive=lambda: _check_processes(procs, math.inf)[0],
+                      doc=doc)
     except KeyboardInterrupt:
         interrupted = True
         log("\nclearance: interrupted: ending the run (tunnel stopped, recording closed) ...")
@@ -245,7 +250,9 @@ def run_clearance_campaign(opts: CampaignOptions, cfg: ClearancePlanConfig, log:
         failure = _stop(procs, opts, failure, interrupted)
         procs.close()
     result.timings_s["run"] = time.perf_counter() - t0
-    if doc:
+    if doc:  # also what was flown before a failure or Ctrl-C
+        if failure or interrupted:
+            doc["ended"] = "failed: " + failure.splitlines()[0] if failure else "interrupted"
         (out / PLAN_FILE).write_text(strict_json.dumps(doc, indent=1), encoding="utf-8")
     if failure:
         raise CampaignError(failure + f"\nclearance: the recording {result.recording} holds what was flown")
