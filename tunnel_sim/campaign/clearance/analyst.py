@@ -62,7 +62,7 @@ def method_predictions(docs: list[dict[str, Any]]) -> list[MethodPrediction]:
 class ServicePredictor:
     """:mod:`analysis.clearance.service` in its own process (its stderr in ``log``)."""
 
-    def __init__(self, log: Path, timeout_s: float = 600.0) -> None:
+    def __init__(self, log: Path) -> None:
         self.log = log
         self._log_fh = log.open("w", encoding="utf-8")
         self.proc = subprocess.Popen(python_module_command("analysis.clearance.service"), stdin=subprocess.PIPE,
