@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from analysis.inputs.recording import AnalysisInputError, Recording
-from daq.wire import strict_json
+from daq.wire import arguments, strict_json
 
 __all__ = ["build_parser", "main", "EXIT_STATUS"]
 
@@ -89,13 +89,8 @@ def _skipped_json(source: str, dwell: Any, spans: list[tuple[float, float]]) -> 
 def _settings(args: argparse.Namespace):
     from analysis.report.pipeline import AnalysisSettings
 
-    try:
-        band = tuple(float(x) for x in args.critical_band.split(","))
-    except ValueError:
-        band = ()
-    if len(band) != 2 or not 0.0 < band[0] < band[1]:
-        raise AnalysisInputError(f"--critical-band must be 'LO,HI' in Hz with 0 < LO < HI, got {args.critical_band!r}")
-    return AnalysisSettings(highpass_hz=args.highpass_hz, settle_s=args.settle_s, critical_band_hz=band)
+    return AnalysisSettings(highpass_hz=args.highpass_hz, settle_s=args.settle_s,
+                            critical_band_hz=tuple(args.critical_band))
 
 
 def _analyse(args: argparse.Namespace, identify: bool = False):
@@ -348,19 +343,23 @@ def _rig_option(p: argparse.ArgumentParser) -> None:
 def _common(p: argparse.ArgumentParser) -> None:
     _rig_option(p)
     p.add_argument("--calibration", required=True, metavar="CAL.json", help="calibration file from 'analysis calibrate'")
-    p.add_argument("--thickness-m", type=float, default=None, dest="thickness_m",
+    p.add_argument("--thickness-m", type=arguments.number_type("--thickness-m", 0.0, 0.1, lo_open=True, hi_open=True,
+                                                               unit="m"), default=None, dest="thickness_m",
                    help="plate thickness h, m (default: the recording's run description, else the calibration file)")
-    p.add_argument("--highpass-hz", type=float, default=3.0, dest="highpass_hz",
+    p.add_argument("--highpass-hz", type=arguments.number_type("--highpass-hz", 0.0, 1000.0, lo_open=True, unit="Hz"),
+                   default=3.0, dest="highpass_hz",
                    help="integration high-pass corner, Hz, below the first mode (default 3)")
-    p.add_argument("--settle-s", type=float, default=5.0, dest="settle_s",
+    p.add_argument("--settle-s", type=arguments.number_type("--settle-s", 0.0, 3600.0, unit="s"), default=5.0,
+                   dest="settle_s",
                    help="time discarded after the fan reaches each set point, s (default 5)")
-    p.add_argument("--critical-band", default="15,40", dest="critical_band", metavar="LO,HI",
+    p.add_argument("--critical-band", type=arguments.interval_type("--critical-band", 0.0, 1000.0, lo_open=True, unit="Hz"),
+                   default="15,40", dest="critical_band", metavar="LO,HI",
                    help="band searched for the critical mode below flutter, Hz (default 15,40)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``analysis``."""
-    parser = argparse.ArgumentParser(
+    parser = arguments.OneLineErrorParser(
         prog="analysis",
         description="Offline analysis of virtual-tunnel recordings (MCAP): calibration, LCO amplitude and frequency, "
         "flutter onset, the paper's figures.",
@@ -372,7 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="accelerometer sensitivity and strain factor from a calibration recording")
     p.add_argument("file", metavar="FILE", help="MCAP recording holding the piston and static-load runs")
     p.add_argument("--out", required=True, metavar="CAL.json", help="calibration file to write")
-    p.add_argument("--settle-s", type=float, default=3.0, dest="settle_s", help="discarded after each fixture starts, s")
+    p.add_argument("--settle-s", type=arguments.number_type("--settle-s", 0.0, 3600.0, unit="s"), default=3.0,
+                   dest="settle_s", help="discarded after each fixture starts, s")
     _rig_option(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_calibrate)

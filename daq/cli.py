@@ -13,7 +13,7 @@ from importlib.metadata import entry_points
 import sys
 from pathlib import Path
 
-from daq.wire import strict_json
+from daq.wire import arguments, strict_json
 
 __all__ = ["build_parser", "main", "SUBCOMMAND_ENTRY_POINTS"]
 
@@ -40,13 +40,11 @@ def _exit_epilog() -> str:
 
 
 def _positive(text: str) -> float:
+    """A positive finite number (the shared parser :func:`daq.wire.arguments.parse_number`)."""
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0 or value != value or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
-    return value
+        return arguments.parse_number(text, "value", 0.0, None, lo_open=True)
+    except arguments.ArgumentRangeError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("value ")) from None
 
 
 def _default_record_path(rig: str | None) -> Path:
@@ -181,7 +179,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``daq`` parser with every subcommand."""
-    parser = argparse.ArgumentParser(prog="daq", description="DAQ of the virtual wind tunnel: Zenoh -> MCAP, and tools "
+    parser = arguments.OneLineErrorParser(prog="daq", description="DAQ of the virtual wind tunnel: Zenoh -> MCAP, and tools "
                                      "for the recordings.",
                                      epilog=_exit_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -26,6 +26,7 @@ import importlib
 import pkgutil
 import sys
 
+from daq.wire import arguments
 from tunnel_sim.config import ConfigError
 
 import tunnel_sim.commands as _commands
@@ -33,7 +34,7 @@ import tunnel_sim.commands as _commands
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with every subcommand module of :mod:`tunnel_sim.commands`."""
-    parser = argparse.ArgumentParser(
+    parser = arguments.OneLineErrorParser(
         prog="tunnel-sim",
         description="Virtual delta-wing flutter tunnel (Attar, Dowell & Tang): theory, rig and campaign.",
     )

@@ -493,6 +493,8 @@ class AccelerometerConfig:
 
     def __post_init__(self) -> None:
         s = "instruments.accelerometer"
+        _in_range(s, "x_m", self.x_m)
+        _in_range(s, "y_m", self.y_m)
         _in_range(s, "sensitivity_v_per_mps", self.sensitivity_v_per_mps, 0.0, 1e3, lo_open=True)
         _in_range(s, "highpass_hz", self.highpass_hz, 0.0, 50.0)
         _in_range(s, "noise_v_rms", self.noise_v_rms, 0.0, 10.0)
@@ -532,6 +534,9 @@ class StrainGaugeConfig:
 
     def __post_init__(self) -> None:
         s = "instruments.strain_gauge"
+        _in_range(s, "x_m", self.x_m)
+        _in_range(s, "y_m", self.y_m)
+        _in_range(s, "angle_deg", self.angle_deg, -360.0, 360.0)
         _in_range(s, "gauge_factor", self.gauge_factor, 0.0, 100.0, lo_open=True)
         _in_range(s, "bridge_excitation_v", self.bridge_excitation_v, 0.0, 50.0, lo_open=True)
         _in_range(s, "amplifier_gain", self.amplifier_gain, 0.0, 1e6, lo_open=True)
@@ -643,6 +648,7 @@ class SimConfig:
     node: NodeConfig = field(default_factory=NodeConfig)
 
     def __post_init__(self) -> None:
+        _check_all_finite(self, "")
         _check_node_rates(self.node, self.instruments.daq)
         verts = self.planform.vertices_m()
         for key, sensor in (
@@ -658,6 +664,24 @@ class SimConfig:
     def replace(self, **sections: Any) -> "SimConfig":
         """Return a copy with whole sections replaced (``cfg.replace(structure=StructureConfig(...))``)."""
         return dataclasses.replace(self, **sections)
+
+
+def _check_all_finite(obj: Any, prefix: str) -> None:
+    """Raise :class:`ConfigError` naming the first float of ``obj`` (nested dataclasses, tuples) that is not finite.
+
+    The sections check their own ranges; this is the guarantee that holds for every float, including those a
+    section has no range for, so that no nan or inf reaches the model.
+    """
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            if f.name.startswith("_"):
+                continue
+            _check_all_finite(getattr(obj, f.name), f"{prefix}.{f.name}" if prefix else f.name)
+    elif isinstance(obj, (tuple, list)):
+        for i, v in enumerate(obj):
+            _check_all_finite(v, f"{prefix}[{i}]")
+    elif isinstance(obj, float) and not math.isfinite(obj):
+        raise ConfigError(prefix, f"must be finite, got {short_repr(obj)}")
 
 
 def _divisor_rates(daq: DaqConfig, limit: int = 6) -> str:

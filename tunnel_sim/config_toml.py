@@ -10,6 +10,7 @@ The sections themselves and their range checks are :mod:`tunnel_sim.config`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import fields
 from pathlib import Path
@@ -48,6 +49,8 @@ def _build(cls: type, data: Mapping[str, Any], prefix: str) -> Any:
                 value = float(value)
             except OverflowError:
                 raise ConfigError(dotted, f"{short_repr(value)} is beyond the floating-point range") from None
+            if not math.isfinite(value):  # TOML has inf and nan literals; no setting of the rig may be either
+                raise ConfigError(dotted, f"must be finite, got {short_repr(value)}")
         elif isinstance(default, str):
             if not isinstance(value, str):
                 raise ConfigError(dotted, f"expected a string, got {short_repr(value)}")

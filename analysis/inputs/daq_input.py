@@ -9,7 +9,6 @@ aerodynamic model the node ran). The simulator's truth channel is never loaded (
 
 from __future__ import annotations
 
-import json
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from analysis.inputs.recording import AnalysisInputError, Event, Recording, Signal, TunnelStateSeries
+from daq.wire import strict_json
 
 __all__ = ["recording_from_run", "load_recordings", "DamagedRecordingError", "damaged_spans_s"]
 
@@ -58,8 +58,8 @@ def _run_info(run: Any) -> dict[str, Any]:
     summary: Any = {}
     if summary_text:
         try:
-            summary = json.loads(summary_text)
-        except json.JSONDecodeError:
+            summary = strict_json.loads_bounded(summary_text, "model summary")
+        except strict_json.JsonInputError:
             summary = {}
     summary = summary if isinstance(summary, dict) else {}
     out["aero_model"] = summary.get("aero_model")

@@ -384,9 +384,11 @@ def load_theory(path: str | Path) -> TheoryData:
     docs = []
     for f in files:
         try:
-            docs.append(strict_json.loads(f.read_text(encoding="utf-8")))
-        except (OSError, ValueError) as exc:  # unreadable, bad syntax, a key twice, NaN
-            raise AnalysisInputError(f"{f}: cannot read theory JSON: {exc}") from None
+            docs.append(strict_json.load_file(f, "theory JSON"))
+        except OSError as exc:
+            raise AnalysisInputError(f"{f}: cannot read theory JSON: {exc.strerror or exc}") from None
+        except strict_json.JsonInputError as exc:
+            raise AnalysisInputError(f"cannot read theory JSON: {exc}") from None
     data = theory_from_objects(docs, tuple(str(f) for f in files))
     if not data.flutter and not data.lco and not data.sweeps:
         raise AnalysisInputError(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +12,7 @@ from daq.recording.reader import ALL_KINDS, iter_messages, open_recording_file
 from daq.recording.schema_compat import schema_support
 from daq.recording.segments import existing_segments
 from daq.recording.sequence import gaps_in
+from daq.wire import strict_json
 
 __all__ = ["describe", "format_info"]
 
@@ -24,9 +24,9 @@ def _decode_json_values(d: dict[str, str]) -> dict[str, Any]:
     for k, v in d.items():
         if v[:1] in "[{":
             try:
-                out[k] = json.loads(v)
+                out[k] = strict_json.loads_bounded(v, f"metadata {k}")
                 continue
-            except json.JSONDecodeError:
+            except strict_json.JsonInputError:
                 pass
         out[k] = v
     return out

@@ -31,7 +31,6 @@ summary (its CRC): a damaged chunk or stretch is skipped and listed in ``McapRec
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 from typing import Any, Iterable
@@ -39,6 +38,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from daq import wire
+from daq.wire import strict_json
 from daq.recording.mcapfile import Damage, McapFileError, check_mcap_file
 from daq.recording.schema_compat import check_supported, schema_support
 from daq.recording.segments import existing_segments
@@ -258,8 +258,8 @@ def _payload(text: str) -> dict[str, Any]:
     if not text:
         return {}
     try:
-        obj = json.loads(text)
-    except json.JSONDecodeError:
+        obj = strict_json.loads_bounded(text, "event payload")
+    except strict_json.JsonInputError:
         return {"_unparsed": text}
     return obj if isinstance(obj, dict) else {"_value": obj}
 

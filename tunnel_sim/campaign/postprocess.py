@@ -17,7 +17,6 @@ replay is doing, and written again with the replays' outcomes once they have fin
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import threading
 import time
@@ -164,10 +163,10 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
         flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}")
     else:
         try:
-            flutter_json = json.loads(onset_path.read_text(encoding="utf-8"))
+            flutter_json = strict_json.load_file(onset_path, "flutter onset document")
             seconds = max(0.0, onset_path.stat().st_mtime - started_at)
             flutter_outcome = StepOutcome(f"flutter:{rig}", "ok", seconds, "", str(report_log))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, strict_json.JsonInputError):
             message = report_outcome.message or f"the report wrote no onset document {str(onset_path)!r}"
             flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}", status="failed",
                                                   message=message)
@@ -282,8 +281,10 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
     def lco_comparison(path: Path) -> list[dict[str, Any]]:
         """The report's per-dwell LCO comparison (``lco_comparison.json``), trimmed for summary.json."""
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+            doc = strict_json.load_file(path, "LCO comparison")
+        except (OSError, strict_json.JsonInputError):
+            return []
+        if not isinstance(doc, dict) or not isinstance(doc.get("dwells", []), list):
             return []
         return [{"alpha_deg": d.get("alpha_deg"), **{k: d.get(k) for k in lco_keys}} for d in doc.get("dwells", [])]
 

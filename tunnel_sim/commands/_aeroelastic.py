@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 
+from daq.wire import arguments
 from tunnel_sim.commands._common import add_config_argument, config_from_args
 
 
@@ -48,21 +49,15 @@ def setup_from_args(args: argparse.Namespace):
 
 
 def parse_list(text: str, what: str) -> list[float]:
-    """``"0,1,2"`` -> [0, 1, 2]; ``"10:52:2"`` -> 10, 12, ..., 52 (inclusive)."""
+    """``"0,1,2"`` -> [0, 1, 2]; ``"10:52:2"`` -> 10, 12, ..., 52 (inclusive), finite, bounded in number.
+
+    The shared parser :func:`daq.wire.arguments.parse_values`; an unusable text exits with status 2 and one line.
+    """
     try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
-                raise ValueError
-            lo, hi, step = parts
-            n = int(math.floor((hi - lo) / step + 1e-9)) + 1
-            return [lo + i * step for i in range(n)]
-        values = [float(p) for p in text.split(",") if p.strip()]
-        if not values or not all(math.isfinite(v) for v in values):
-            raise ValueError
-        return values
-    except ValueError:
-        raise SystemExit(f"tunnel-sim: cannot read {what} {text!r}: use 'a,b,c' or 'start:stop:step'") from None
+        return list(arguments.parse_values(text, what))
+    except arguments.ArgumentRangeError as exc:
+        print(f"tunnel-sim: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def add_point_argument(p: argparse.ArgumentParser) -> None:

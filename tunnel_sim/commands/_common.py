@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from daq.wire import strict_json
+from daq.wire import arguments, strict_json
 from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import load_config
 
@@ -26,3 +26,31 @@ def print_json(obj: Any) -> None:
     """Print ``obj`` (numpy arrays and scalars allowed) as strict JSON on stdout (non-finite floats as null)."""
     strict_json.dump(obj, sys.stdout, indent=2)
     sys.stdout.write("\n")
+
+
+SPEED_LIMIT_MPS = 300.0
+"""Largest speed any command accepts, m/s (the incompressible lattice; a tunnel's own limit is lower)."""
+
+ALPHA_LIMIT_DEG = 10.0
+"""Largest |alpha0| any command accepts, deg (the plate's von Karman range)."""
+
+SIMULATED_LIMIT_S = 3600.0
+"""Longest simulated time of one march (``lco``, ``theory``) or one campaign dwell, s."""
+
+WALL_LIMIT_S = 7 * 86400.0
+"""Longest ``--duration`` of a node or router, s (a week)."""
+
+
+def speeds_type(what: str = "--speeds"):
+    """``argparse`` type of a speed list or range: finite, in (0, SPEED_LIMIT_MPS] m/s, at most MAX_RANGE_VALUES."""
+    return arguments.values_type(what, 0.0, SPEED_LIMIT_MPS, lo_open=True, unit="m/s")
+
+
+def alphas_type(what: str = "--alphas"):
+    """``argparse`` type of an angle list or range: finite, in [-ALPHA_LIMIT_DEG, ALPHA_LIMIT_DEG] deg."""
+    return arguments.values_type(what, -ALPHA_LIMIT_DEG, ALPHA_LIMIT_DEG, unit="deg")
+
+
+def duration_type(what: str = "--duration", limit_s: float = SIMULATED_LIMIT_S):
+    """``argparse`` type of a duration: finite, in (0, limit_s] s."""
+    return arguments.number_type(what, 0.0, limit_s, lo_open=True, unit="s")

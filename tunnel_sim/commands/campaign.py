@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from tunnel_sim.commands._aeroelastic import parse_list
+from tunnel_sim.commands._common import SIMULATED_LIMIT_S, alphas_type, duration_type, speeds_type
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,9 +24,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "others still write their outputs. Exit codes: 0 all done; 1 the run itself failed; 2 a "
                     "science step failed; 3 only the optional .rrd failed; 130 interrupted.",
     )
-    p.add_argument("--alphas", default=None, help="angles of attack, deg (quick default 0,2; --paper 0,1,2,3,4)")
-    p.add_argument("--speeds", default=None, help="speeds start:stop:step or a,b,c, m/s (quick default 38:50:2; --paper 10:52:2)")
-    p.add_argument("--dwell", type=float, default=None, help="simulated seconds at each speed (quick 25, --paper 30)")
+    p.add_argument("--alphas", type=alphas_type(), default=None, help="angles of attack, deg (quick default 0,2; --paper 0,1,2,3,4)")
+    p.add_argument("--speeds", type=speeds_type(), default=None, help="speeds start:stop:step or a,b,c, m/s (quick default 38:50:2; --paper 10:52:2)")
+    p.add_argument("--dwell", type=duration_type("--dwell", SIMULATED_LIMIT_S), default=None,
+                   help="simulated seconds at each speed (quick 25, --paper 30)")
     p.add_argument("--paper", action="store_true", help="the paper's full campaign (long: about an hour of simulated time)")
     p.add_argument("--realtime", action="store_true", help="run the nodes on the wall clock instead of the fast clock")
     p.add_argument("--fast", action="store_true", help="fast clock (the default; kept for symmetry with tunnel-sim run)")
@@ -71,6 +72,7 @@ def _default_out_dir(rigs: tuple[str, ...], seed: int) -> Path:
 
 
 def _refuse(message: str) -> int:
+    """A plan that cannot be flown: one line on stderr, exit status 2 (bad input), nothing started."""
     print(f"tunnel-sim campaign: {message}", file=sys.stderr)
     return 2
 
@@ -97,7 +99,7 @@ def _run_clearance(args: argparse.Namespace) -> int:
     plan = QUICK_PLAN
     if args.alphas:
         try:
-            plan = dataclasses.replace(plan, alphas_deg=tuple(parse_list(args.alphas, "--alphas")))
+            plan = dataclasses.replace(plan, alphas_deg=tuple(args.alphas))
         except ValueError as exc:
             return _refuse(str(exc))
     bad = [a for a in plan.alphas_deg if not cfg.mount.alpha_min_deg <= a <= cfg.mount.alpha_max_deg]
@@ -129,23 +131,23 @@ def run(args: argparse.Namespace) -> int:
     base = PAPER_PLAN if args.paper else QUICK_PLAN
     changes = {}
     if args.alphas:
-        changes["alphas_deg"] = tuple(parse_list(args.alphas, "--alphas"))
+        changes["alphas_deg"] = tuple(args.alphas)
     if args.speeds:
-        changes["speeds_mps"] = tuple(parse_list(args.speeds, "--speeds"))
+        changes["speeds_mps"] = tuple(args.speeds)
     if args.dwell is not None:
         changes["dwell_s"] = args.dwell
     try:
         plan = dataclasses.replace(base, **changes)
     except ValueError as exc:
-        raise SystemExit(f"tunnel-sim campaign: {exc}") from None
+        return _refuse(str(exc))
     cfg = load_config(args.config)  # validate before starting anything
     bad = [a for a in plan.alphas_deg if not cfg.mount.alpha_min_deg <= a <= cfg.mount.alpha_max_deg]
     if bad:
-        raise SystemExit(f"tunnel-sim campaign: angles {bad} are outside the mount's range "
-                         f"[{cfg.mount.alpha_min_deg:g}, {cfg.mount.alpha_max_deg:g}] deg")
-    if plan.speeds_mps[-1] > cfg.tunnel.speed_max_mps:
-        raise SystemExit(f"tunnel-sim campaign: {plan.speeds_mps[-1]:g} m/s is above the tunnel's "
-                         f"{cfg.tunnel.speed_max_mps:g} m/s")
+        return _refuse(f"--alphas: angles {bad} are outside the mount's range "
+                       f"[{cfg.mount.alpha_min_deg:g}, {cfg.mount.alpha_max_deg:g}] deg")
+    fast = [u for u in plan.speeds_mps if u > cfg.tunnel.speed_max_mps]
+    if fast:
+        return _refuse(f"--speeds: {max(fast):g} m/s is above the tunnel's {cfg.tunnel.speed_max_mps:g} m/s")
     rigs = tuple(r.strip() for r in args.rigs.split(",") if r.strip())
     out_dir = Path(args.out) if args.out is not None else _default_out_dir(rigs, args.seed)
     opts = CampaignOptions(plan=plan, out_dir=out_dir, rigs=rigs, fast=not args.realtime, model=args.model,

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tunnel_sim.commands._aeroelastic import add_model_arguments, check_alpha, check_zeta, parse_list, setup_from_args
-from tunnel_sim.commands._common import print_json
+from daq.wire import arguments
+from tunnel_sim.commands._aeroelastic import add_model_arguments, check_alpha, check_zeta, setup_from_args
+from tunnel_sim.commands._common import SPEED_LIMIT_MPS, print_json, speeds_type
 
 DEFAULT_MAX_FREQUENCY_HZ = 60.0
 """Upper end of the default search band, Hz: above the bending-torsion flutter of the paper (20-26 Hz, modes
@@ -40,13 +41,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("flutter", help="flutter speed and frequency (perturbation about the static state at alpha)")
     add_model_arguments(p)
     p.add_argument("--alpha", type=float, default=0.0, help="root angle of attack, deg (default 0)")
-    p.add_argument("--range", default="5:150", help="speed search range LO:HI, m/s (default 5:150)")
+    p.add_argument("--range", type=arguments.interval_type("--range", 0.0, SPEED_LIMIT_MPS, lo_open=True, unit="m/s"), default="5:150", help="speed search range LO:HI, m/s (default 5:150)")
     p.add_argument("--max-frequency", default=f"{DEFAULT_MAX_FREQUENCY_HZ:g}", metavar="HZ",
                    help=f"follow only roots below HZ (default {DEFAULT_MAX_FREQUENCY_HZ:g}; 'none': all roots). "
                    "The growing roots left out are reported")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--sweep", action="store_true", help="also track the structural roots over a speed grid")
-    p.add_argument("--speeds", default="10:60:1", help="speed grid of --sweep, start:stop:step m/s (default 10:60:1)")
+    p.add_argument("--speeds", type=speeds_type(), default="10:60:1", help="speed grid of --sweep, start:stop:step m/s (default 10:60:1)")
     p.add_argument("--plot", metavar="DIR", default=None, help="with --sweep: save damping/frequency and root-locus PNGs")
     p.set_defaults(func=run)
 
@@ -58,16 +59,14 @@ def run(args: argparse.Namespace) -> int:
     check_alpha(args.alpha)
     check_zeta(args.zeta)
     max_frequency_hz = parse_max_frequency(args.max_frequency)
-    lo_hi = parse_list(args.range.replace(":", ","), "--range")
-    if len(lo_hi) != 2 or not 0 < lo_hi[0] < lo_hi[1]:
-        raise SystemExit(f"tunnel-sim: --range must be LO:HI with 0 < LO < HI, got {args.range!r}")
+    lo_hi = args.range
     setup = setup_from_args(args)
     print(f"tunnel-sim: searching for flutter ({args.model} aerodynamics) ...", file=sys.stderr, flush=True)
     rec = flutter_record(setup, args.alpha, args.inplane, args.zeta, args.model, (lo_hi[0], lo_hi[1]),
                          max_frequency_hz=max_frequency_hz)
     out = rec.to_dict()
     if args.sweep:
-        speeds = np.array(parse_list(args.speeds, "--speeds"))
+        speeds = np.array(args.speeds)
         model = setup.model(args.model, args.inplane, args.zeta)
         sweep = root_sweep(model, speeds, np.radians(args.alpha), setup.tip_mode_values)
         out["sweep"] = {

@@ -10,7 +10,7 @@ import numpy as np
 
 from tunnel_sim.commands._aeroelastic import (add_model_arguments, add_point_argument, check_alpha, check_speed,
                                              resolve_point, setup_from_args)
-from tunnel_sim.commands._common import print_json
+from tunnel_sim.commands._common import duration_type, print_json
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -18,7 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_model_arguments(p)
     p.add_argument("--speed", type=float, required=True, help="flow speed U, m/s")
     p.add_argument("--alpha", type=float, default=0.0, help="root angle of attack, deg (default 0)")
-    p.add_argument("--duration", type=float, default=6.0, help="simulated time, s (default 6)")
+    p.add_argument("--duration", type=duration_type(), default=6.0, help="simulated time, s (default 6)")
     p.add_argument("--window", type=float, default=2.0, help="final window analysed, s (default 2)")
     p.add_argument("--start", choices=("rest", "static"), default="rest", help="start from rest (default) or from the static state")
     add_point_argument(p)

@@ -16,13 +16,16 @@ import signal
 import sys
 import threading
 
+from tunnel_sim.commands._common import WALL_LIMIT_S, duration_type
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("router", help="run a Zenoh router (relay between nodes that cannot reach each other)")
     p.add_argument("--listen", action="append", required=True, metavar="EP", help="endpoint to listen on (repeatable)")
     p.add_argument("--connect", action="append", default=None, metavar="EP", help="other routers to connect to")
     p.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh JSON5 configuration file")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--duration", type=duration_type("--duration", WALL_LIMIT_S), default=None, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
     p.set_defaults(func=run)
 
 

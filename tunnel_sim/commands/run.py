@@ -27,7 +27,8 @@ import time
 from daq.wire import strict_json
 from daq.wire.session import (DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args,
                          exposure_warning, open_session)
-from tunnel_sim.commands._common import add_config_argument, config_from_args as sim_config_from_args
+from tunnel_sim.commands._common import WALL_LIMIT_S, add_config_argument, duration_type
+from tunnel_sim.commands._common import config_from_args as sim_config_from_args
 
 DEFAULT_NODE_NAME = "tunnel"
 EXIT_RIG_IN_USE = 4
@@ -50,7 +51,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="step only up to the hold time that the node's run_until command sets (starts at 0 s): a "
                         "controller commanding the rig while it is held gets every command at the boundary it chose")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="end the run at this simulation time, s")
+    p.add_argument("--duration", type=duration_type("--duration", WALL_LIMIT_S), default=None, metavar="S",
+                   help="end the run at this simulation time, s")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the turbulence and sensor noise (default 0)")
     p.add_argument("--script", default=None, metavar="FILE",
                    help='commands at simulation times: JSON list or lines of {"t_s": 2.0, "action": "set_speed", "speed_mps": 30}')

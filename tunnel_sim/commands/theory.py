@@ -5,17 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tunnel_sim.commands._aeroelastic import (add_model_arguments, add_point_argument, check_alpha, parse_list,
-                                             resolve_point, setup_from_args)
+from tunnel_sim.commands._aeroelastic import add_model_arguments, add_point_argument, resolve_point, setup_from_args
+from tunnel_sim.commands._common import alphas_type, duration_type, speeds_type
 from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("theory", help="flutter boundary and LCO maps over angles and speeds (JSON + PNG)")
     add_model_arguments(p, default_model="rom")
-    p.add_argument("--alphas", default="0,1,2,3,4", help="angles of attack, deg (default 0,1,2,3,4)")
-    p.add_argument("--speeds", default="10:52:2", help="LCO speeds start:stop:step m/s (default 10:52:2)")
-    p.add_argument("--duration", type=float, default=6.0, help="simulated time per LCO run, s (default 6)")
+    p.add_argument("--alphas", type=alphas_type(), default="0,1,2,3,4", help="angles of attack, deg (default 0,1,2,3,4)")
+    p.add_argument("--speeds", type=speeds_type(), default="10:52:2", help="LCO speeds start:stop:step m/s (default 10:52:2)")
+    p.add_argument("--duration", type=duration_type(), default=6.0, help="simulated time per LCO run, s (default 6)")
     p.add_argument("--flutter-model", choices=("full", "rom"), default="full", help="aerodynamics of the flutter boundary (default full)")
     add_point_argument(p)
     p.add_argument("--sweep", choices=("full", "rom"), default=None, dest="sweep_model",
@@ -31,8 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    alphas = [check_alpha(a) for a in parse_list(args.alphas, "--alphas")]
-    speeds = parse_list(args.speeds, "--speeds")
+    alphas = list(args.alphas)
+    speeds = list(args.speeds)
     setup = setup_from_args(args)
     point, label = resolve_point(args.point, setup.cfg)
     if point is not None:

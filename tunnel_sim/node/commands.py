@@ -57,6 +57,12 @@ MAX_COMMAND_NESTING = 8
 MAX_ECHO_CHARS = 240
 """Longest text a reply or a ``command`` event echoes from a refused payload (error text, payload), characters."""
 
+MAX_SCRIPT_BYTES = 4 * 1024 * 1024
+"""Largest script file read, bytes (a regular file only: a FIFO or a device is refused unopened)."""
+
+MAX_SCRIPT_DEPTH = MAX_COMMAND_NESTING + 2
+"""Deepest nesting of a script document (a list of commands, each an object of bounded nesting)."""
+
 COMMANDS: dict[str, dict[str, str]] = dict(wire.COMMAND_PARAMS)
 """The node's actions and their parameters (units): exactly :data:`daq.wire.COMMAND_PARAMS`."""
 
@@ -284,22 +290,23 @@ def load_script(path: str | Path) -> list[ScriptCommand]:
     """Read a script file: a JSON list, or one JSON object per line (blank lines and ``#`` lines ignored)."""
     p = Path(path)
     try:
-        text = p.read_bytes().decode("utf-8")
+        text = strict_json.read_regular_file(p, f"script {str(p)!r}", MAX_SCRIPT_BYTES).decode("utf-8")
     except OSError as exc:
         raise ScriptError(f"cannot read script {str(p)!r}: {exc.strerror}") from None
+    except strict_json.JsonInputError as exc:
+        raise ScriptError(str(exc)) from None
     except UnicodeDecodeError as exc:
         raise ScriptError(f"script {str(p)!r} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
     stripped = text.strip()
+    origin = f"script {str(p)!r}"
     try:
         if stripped.startswith("["):
-            entries = strict_json.loads(stripped)
+            entries = strict_json.loads_bounded(stripped, origin, MAX_SCRIPT_BYTES, MAX_SCRIPT_DEPTH)
         else:
-            entries = [strict_json.loads(line) for line in text.splitlines()
-                       if line.strip() and not line.lstrip().startswith("#")]
-    except (json.JSONDecodeError, strict_json.DuplicateKeyError) as exc:
-        raise ScriptError(f"script {str(p)!r} is not valid JSON: {exc}") from None
-    except RecursionError:
-        raise ScriptError(f"script {str(p)!r} is nested too deeply to parse") from None
+            entries = [strict_json.loads_bounded(line, origin, MAX_SCRIPT_BYTES, MAX_SCRIPT_DEPTH)
+                       for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    except strict_json.JsonInputError as exc:
+        raise ScriptError(clip(str(exc))) from None
     except ValueError as exc:  # an integer of more than 4300 digits
         raise ScriptError(clip(f"script {str(p)!r} holds a number that cannot be used: {exc}")) from None
     return parse_script(entries, str(p))
