@@ -2,8 +2,9 @@
 
 A cache file is a trust boundary: it may be truncated, damaged, written by another version or put there by
 someone else. Each file carries the key it was written for and a SHA-256 checksum of its arrays;
-:func:`read_checked_npz` accepts a file only if it is a plain (pickle-free) ``.npz`` of bounded size whose
-key and checksum match, and otherwise raises :class:`InvalidCacheFile` naming the reason, so that the caller
+:func:`read_checked_npz` accepts a file only if it is a regular file (checked on the descriptor, which is
+opened with ``O_NONBLOCK``: a FIFO, a device such as ``/dev/zero`` or a directory at the path is refused
+without a blocking read) and a plain (pickle-free) ``.npz`` of bounded size whose key and checksum match, and otherwise raises :class:`InvalidCacheFile` naming the reason, so that the caller
 recomputes. :func:`write_checked_npz` writes atomically (a temporary file renamed over the old one), so a
 concurrent reader sees the old file or the new one, never half of one.
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 import tempfile
 import zipfile
 from pathlib import Path
@@ -83,25 +85,34 @@ def read_checked_npz(path: str | Path, key: str, max_bytes: int = DEFAULT_MAX_BY
         For anything else that makes the file untrustworthy.
     """
     path = Path(path)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
     try:
-        size = path.stat().st_size
+        fd = os.open(path, flags)  # never blocks: a FIFO without a writer opens at once, and is refused below
     except FileNotFoundError:
         raise
     except OSError as exc:
-        raise InvalidCacheFile(f"cannot read it ({exc.strerror or exc})") from None
-    if size > max_bytes:
-        raise InvalidCacheFile(f"it is {size} bytes, more than the {max_bytes} a cache file may have")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            unpacked = sum(info.file_size for info in zf.infolist())
-        if unpacked > max_bytes:
-            raise InvalidCacheFile(f"its arrays unpack to {unpacked} bytes, more than {max_bytes}")
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
-    except InvalidCacheFile:
-        raise
-    except Exception as exc:  # not a zip, truncated, a pickled object array, a bad header: all mean "recompute"
-        raise InvalidCacheFile(f"it is not a readable .npz file ({type(exc).__name__}: {exc})") from None
+        raise InvalidCacheFile(f"cannot open it ({exc.strerror or exc})") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise InvalidCacheFile("it is not a regular file (a FIFO, a device, a socket or a directory)")
+    with os.fdopen(fd, "rb") as fh:
+        if st.st_size > max_bytes:
+            raise InvalidCacheFile(f"it is {st.st_size} bytes, more than the {max_bytes} a cache file may have")
+        try:
+            with zipfile.ZipFile(fh) as zf:
+                unpacked = sum(info.file_size for info in zf.infolist())
+                if unpacked > max_bytes:
+                    raise InvalidCacheFile(f"its arrays unpack to {unpacked} bytes, more than {max_bytes}")
+                for info in zf.infolist():
+                    _check_member_header(zf, info)
+            fh.seek(0)
+            with np.load(fh, allow_pickle=False) as data:
+                arrays = {name: data[name] for name in data.files}
+        except InvalidCacheFile:
+            raise
+        except Exception as exc:  # not a zip, truncated, a pickled object array, a bad header: all mean "recompute"
+            raise InvalidCacheFile(f"it is not a readable .npz file ({type(exc).__name__}: {exc})") from None
     stored_key = arrays.pop(KEY_ENTRY, None)
     stored_sum = arrays.pop(CHECKSUM_ENTRY, None)
     if stored_key is None or stored_sum is None or stored_key.shape != () or stored_sum.shape != ():
@@ -111,6 +122,21 @@ def read_checked_npz(path: str | Path, key: str, max_bytes: int = DEFAULT_MAX_BY
     if str(stored_sum) != array_checksum(arrays):
         raise InvalidCacheFile("its checksum does not match its arrays (damaged)")
     return arrays
+
+
+def _check_member_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
+    """Refuse a ``.npy`` member whose header declares more data than the member holds (no huge allocation)."""
+    with zf.open(info) as member:
+        version = np.lib.format.read_magic(member)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+        else:
+            raise InvalidCacheFile(f"array {info.filename} has an unsupported .npy version {version}")
+    nbytes = int(np.prod(shape, dtype=object)) * int(dtype.itemsize)
+    if nbytes > info.file_size:
+        raise InvalidCacheFile(f"array {info.filename} declares {nbytes} bytes in a {info.file_size}-byte entry")
 
 
 def write_checked_npz(path: str | Path, key: str, arrays: Mapping[str, np.ndarray]) -> None:

@@ -17,6 +17,8 @@ import json
 import logging
 from pathlib import Path
 
+import numpy as np
+
 from tunnel_sim.config import SimConfig
 from tunnel_sim.storage.npz_store import InvalidCacheFile, default_cache_dir, read_checked_npz, write_checked_npz
 from tunnel_sim.structure.model import ProgressCallback, StructuralModel, build_structural_model
@@ -58,8 +60,14 @@ def cache_path(cfg: SimConfig, cache_dir: str | Path | None = None) -> Path:
     return d / f"structure-{model_cache_key(cfg)[:24]}.npz"
 
 
-def _read(path: Path, key: str) -> StructuralModel | None:
-    """The cached model, or None if the file is missing, stale or corrupt (with a warning for the latter)."""
+def _read(path: Path, key: str, cfg: SimConfig | None = None) -> StructuralModel | None:
+    """The cached model, or None if the file is missing, stale or corrupt (with a warning for the latter).
+
+    Behind a valid checksum the content is still checked: the arrays' kinds, shapes and finiteness
+    (:func:`tunnel_sim.structure.model.check_model_arrays`), the mode count and the plate's thickness
+    against ``cfg``, and the DOF count against the finite-element basis of the stored mesh (built here, and
+    kept: the model's point evaluation uses it).
+    """
     try:
         arrays = read_checked_npz(path, key)
     except FileNotFoundError:
@@ -68,11 +76,22 @@ def _read(path: Path, key: str) -> StructuralModel | None:
         _log.warning("tunnel-sim: ignoring the structural-model cache file %s: %s; rebuilding it", path, exc)
         return None
     try:
-        return StructuralModel.from_arrays(arrays)
-    except Exception as exc:  # missing or malformed arrays behind a valid checksum
+        model = StructuralModel.from_arrays(arrays)
+        if cfg is not None:
+            if model.n_modes != cfg.structure.n_modes:
+                raise ValueError(f"it holds {model.n_modes} modes, the configuration asks for {cfg.structure.n_modes}")
+            if not np.isclose(model.thickness_m, cfg.material.thickness_m, rtol=1e-12, atol=0.0):
+                raise ValueError(f"its plate is {model.thickness_m!r} m thick, the configuration's "
+                                 f"{cfg.material.thickness_m!r} m")
+        n_dofs = int(model.fe_basis(1).N)
+        if model.phi_dofs.shape[0] != n_dofs:
+            raise ValueError(f"array phi_dofs has {model.phi_dofs.shape[0]} DOFs, the stored mesh's "
+                             f"{model.element} basis has {n_dofs}")
+    except Exception as exc:  # missing, malformed or inconsistent arrays behind a valid checksum
         _log.warning("tunnel-sim: ignoring the structural-model cache file %s: its arrays do not form a model "
                      "(%s: %s); rebuilding it", path, type(exc).__name__, exc)
         return None
+    return model
 
 
 def load_structural_model(
@@ -90,7 +109,7 @@ def load_structural_model(
     """
     key = model_cache_key(cfg)
     path = cache_path(cfg, cache_dir)
-    model = _read(path, key)
+    model = _read(path, key, cfg)
     if model is not None:
         return model
     model = build_structural_model(cfg, progress=progress)

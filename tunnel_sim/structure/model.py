@@ -34,7 +34,7 @@ from tunnel_sim.structure.vonkarman import (
     membrane_stiffness_voigt,
 )
 
-__all__ = ["StructuralModel", "build_structural_model", "INPLANE_BCS"]
+__all__ = ["StructuralModel", "build_structural_model", "check_model_arrays", "INPLANE_BCS"]
 
 INPLANE_BCS = ("zero", "full")
 
@@ -224,7 +224,14 @@ class StructuralModel:
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "StructuralModel":
-        """Inverse of :meth:`to_arrays`."""
+        """Inverse of :meth:`to_arrays`, with the arrays checked first (:func:`check_model_arrays`).
+
+        Raises
+        ------
+        ValueError
+            If an array is missing, of the wrong kind or shape, not finite or inconsistent (the message names it).
+        """
+        check_model_arrays(arrays)
         p = arrays["planform"]
         planform = Planform(float(p[0]), float(p[1]), float(p[2]), float(p[3]), (float(p[4]), float(p[5])))
         info = {}
@@ -244,6 +251,62 @@ class StructuralModel:
             mass_per_area_kg_m2=float(arrays["plate"][1]),
             mesh_info=info,
         )
+
+
+def check_model_arrays(arrays: dict[str, np.ndarray]) -> None:
+    """Check the arrays of :meth:`StructuralModel.to_arrays` before a model is made of them.
+
+    A cache file with a valid checksum may still hold arrays of another shape or kind (another version, a
+    crafted file): each array must be numeric of the expected kind, finite, and its shape consistent with
+    the number of modes ``n`` (``omega_rad_s``), the DOF count (``phi_dofs``) and the mesh's vertex count;
+    the triangles must index existing vertices; frequencies, thickness and mass must be positive.
+
+    Raises
+    ------
+    ValueError
+        Naming the first array that fails.
+    """
+    names = ("planform", "element", "omega_rad_s", "phi_dofs", "quartic_zero", "quartic_full", "uniform_pressure_load",
+             "mesh_points_m", "mesh_triangles", "vertex_w", "plate", "mesh_info_keys", "mesh_info_values")
+    missing = [n for n in names if n not in arrays]
+    if missing:
+        raise ValueError(f"missing arrays {', '.join(missing)}")
+    a = {n: np.asarray(arrays[n]) for n in names}
+
+    def fail(name: str, expected: str) -> ValueError:
+        return ValueError(f"array {name} is {a[name].dtype} {a[name].shape}, expected {expected}")
+
+    omega = a["omega_rad_s"]
+    if omega.ndim != 1 or omega.shape[0] < 1 or omega.dtype.kind != "f":
+        raise fail("omega_rad_s", "float (n,) with n >= 1")
+    n = omega.shape[0]
+    pts = a["mesh_points_m"]
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3 or pts.dtype.kind != "f":
+        raise fail("mesh_points_m", "float (v, 2) with v >= 3")
+    v = pts.shape[0]
+    phi = a["phi_dofs"]
+    expected = {"planform": (6,), "quartic_zero": (n, n, n, n), "quartic_full": (n, n, n, n),
+                "uniform_pressure_load": (n,), "vertex_w": (v, n), "plate": (2,)}
+    if phi.ndim != 2 or phi.shape[1] != n or phi.shape[0] < n:
+        raise fail("phi_dofs", f"float (ndof, {n}) with ndof >= {n}")
+    for name, shape in expected.items():
+        if a[name].shape != shape or a[name].dtype.kind != "f":
+            raise fail(name, f"float {shape}")
+    for name in ("omega_rad_s", "phi_dofs", "mesh_points_m", *expected):
+        if a[name].dtype.kind != "f" or not np.all(np.isfinite(a[name])):
+            raise ValueError(f"array {name} has non-finite or non-float values")
+    if not np.all(omega > 0.0) or not np.all(a["plate"] > 0.0):
+        raise ValueError("array omega_rad_s or plate has non-positive values (frequencies, thickness, mass)")
+    tri = a["mesh_triangles"]
+    if tri.ndim != 2 or tri.shape[1] != 3 or tri.shape[0] < 1 or tri.dtype.kind not in "iu":
+        raise fail("mesh_triangles", "integer (t, 3) with t >= 1")
+    if tri.min() < 0 or tri.max() >= v:
+        raise ValueError(f"array mesh_triangles indexes vertices outside [0, {v})")
+    if a["element"].shape != () or str(a["element"]) not in ("argyris", "morley"):
+        raise ValueError(f"array element is {str(a['element'])[:40]!r}, expected 'argyris' or 'morley'")
+    keys, values = a["mesh_info_keys"], a["mesh_info_values"]
+    if keys.ndim != 1 or keys.shape != values.shape or keys.dtype.kind != "U" or values.dtype.kind != "U":
+        raise ValueError("arrays mesh_info_keys and mesh_info_values must be two string lists of one length")
 
 
 def _clamp_end_vertices(mesh: MeshTri, planform: Planform) -> tuple[int, int]:
