@@ -80,9 +80,10 @@ def _load(files: Sequence[str], rig: str | None = None) -> list[Recording]:
     return out
 
 
-def _skipped_json(source: str, dwell: Any, spans: list[tuple[float, float]]) -> dict[str, Any]:
+def _skipped_json(source: str, dwell: Any, spans: list[tuple[float, float]], reason: str = "data lost"
+                  ) -> dict[str, Any]:
     return {"source": source, "speed_mps": dwell.speed_set_mps, "alpha_deg": dwell.alpha_deg,
-            "start_s": dwell.start_s, "end_s": dwell.end_s, "status": "skipped: data lost",
+            "start_s": dwell.start_s, "end_s": dwell.end_s, "status": f"skipped: {reason}", "reason": reason,
             "lost_spans_s": [[a, b] for a, b in spans]}
 
 
@@ -109,11 +110,12 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
         if rec.tunnel is None or rec.accelerometer_v is None:
             continue
 
-        def on_skipped(dwell: Any, spans: list[tuple[float, float]], source: str = rec.source) -> None:
-            skipped.append(_skipped_json(source, dwell, spans))
+        def on_skipped(dwell: Any, spans: list[tuple[float, float]], reason: str = "data lost",
+                       source: str = rec.source) -> None:
+            skipped.append(_skipped_json(source, dwell, spans, reason))
+            where = (" at t = " + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in spans) + " s") if spans else ""
             _warn(f"warning: {source}: dwell at {dwell.speed_set_mps:g} m/s, alpha {dwell.alpha_deg:g} deg "
-                  f"(t = {dwell.start_s:.2f} .. {dwell.end_s:.2f} s) not analysed: data lost at t = "
-                  + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in spans) + " s")
+                  f"(t = {dwell.start_s:.2f} .. {dwell.end_s:.2f} s) not analysed: {reason}{where}")
 
         try:
             results += analyse_dwells(rec, cal, args.thickness_m, _settings(args), on_skipped=on_skipped)
@@ -128,7 +130,7 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
             if rec.damaged_s:
                 raise DamagedRecordingError(f"{rec.source}: {exc} (the recording is damaged)") from None
             raise
-    if not results and skipped:
+    if not results and any(s["lost_spans_s"] for s in skipped):
         raise DamagedRecordingError(f"every dwell of {', '.join(args.files)} touches lost data "
                                     f"({len(skipped)} skipped): recover the file (daq recover) or record again")
     if not results:
@@ -208,8 +210,9 @@ def cmd_lco(args: argparse.Namespace) -> int:
                      f" {f(c['theory_amplitude_tip_over_h'])}")
         print(line + ("  CLIPPED" if r.accelerometer_clipped_fraction > 0 else ""))
     for sk in args.skipped_dwells:
-        print(f"{sk['alpha_deg']:6.2f} {sk['speed_mps']:7.2f}    -  skipped: data lost at t = "
-              + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in sk["lost_spans_s"]) + " s")
+        where = (" at t = " + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in sk["lost_spans_s"]) + " s"
+                 if sk["lost_spans_s"] else "")
+        print(f"{sk['alpha_deg']:6.2f} {sk['speed_mps']:7.2f}    -  {sk['status']}{where}")
     return 0
 
 
@@ -262,7 +265,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     if onset_path is not None:  # before the figures: the onset stands even if a figure fails
         _write_atomically(onset_path, strict_json.dumps(_onset_document(angles), indent=1))
         print(f"flutter onset written to {onset_path}")
-    path = write_report(args.out, results, angles, swept, cal, theory, highpass_hz=args.highpass_hz)
+    path = write_report(args.out, results, angles, swept, cal, theory, highpass_hz=args.highpass_hz,
+                        skipped_dwells=args.skipped_dwells)
+    for sk in args.skipped_dwells:
+        print(f"dwell at {sk['speed_mps']:g} m/s, alpha {sk['alpha_deg']:g} deg not analysed: {sk['reason']}")
     print(f"report written to {path}")
     return 0
 

@@ -85,6 +85,8 @@ def damaged_spans_s(run: Any, damage: Any = ()) -> tuple[tuple[float, float], ..
     """
     spans: list[tuple[float, float]] = []
     for ch in run.sensors.values():
+        if ch.t_s.size:  # blocks of the wrong length, kept out of the data: what they covered is lost
+            spans += getattr(ch, "malformed_spans_s", [])
         if ch.sequence.size >= 2:
             ends = ch.block_t0_s + ch.block_samples * ch.sample_periods_s
             for j in np.nonzero(np.diff(ch.sequence) > 1)[0]:
@@ -180,6 +182,15 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None) 
     for d in rec.damage:
         if warn is not None:
             warn(f"warning: {d.message()}")
+    for r in rec.runs:
+        for ch in r.sensors.values():
+            bad = np.asarray(getattr(ch, "malformed_sequence", ()))
+            if bad.size and warn is not None:
+                lengths = ", ".join(str(int(k)) for k in np.unique(ch.malformed_samples))
+                left = ("none left: the channel is not analysed" if ch.t_s.size == 0 else
+                        "kept out of the analysis (dwells that touch them are skipped)")
+                warn(f"warning: {path}: run {r.run_id}: {bad.size} {ch.name} block(s) of {lengths} samples, not the "
+                     f"run's declared {ch.declared_block_samples}: {left}")
     runs = [r for r in rec.runs if rig is None or r.rig == rig]
     if not runs:
         have = sorted({r.rig for r in rec.runs})

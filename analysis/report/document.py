@@ -187,8 +187,13 @@ def write_report(
     theory: TheoryData | None = None,
     time_history_speed_mps: float = 52.2,
     highpass_hz: float = 3.0,
+    skipped_dwells: Sequence[dict] = (),
 ) -> Path:
     """Draw the figures, write ``report.md`` and ``lco_comparison.json`` into ``out_dir`` (created).
+
+    ``skipped_dwells``: the set points not analysed (``analysis lco --json``'s ``skipped_dwells`` entries:
+    ``alpha_deg``, ``speed_mps``, ``start_s``, ``end_s``, ``reason``); each is a row of the dwell table
+    and an entry of ``lco_comparison.json``'s ``skipped_dwells``, so no dwell of the plan goes missing.
 
     Returns the report's path.
     """
@@ -306,7 +311,8 @@ def write_report(
              "Critical-mode damping from the turbulence response below flutter, and its extrapolation to zero.")
 
     comparison = lco_comparison_rows(dwells, theory)
-    (out / "lco_comparison.json").write_text(strict_json.dumps({"dwells": comparison}, indent=1), encoding="utf-8")
+    (out / "lco_comparison.json").write_text(
+        strict_json.dumps({"dwells": comparison, "skipped_dwells": list(skipped_dwells)}, indent=1), encoding="utf-8")
 
     lines = ["# Flutter and LCO of the delta-wing plate: analysis report", ""]
     lines += [f"Recordings: {', '.join(sorted({r.source for r in recordings}))}.", ""]
@@ -446,6 +452,11 @@ def write_report(
                      f"{_fmt(m.harmonic_ratio_2, 2)} | {_fmt(m.harmonic_ratio_3, 2)} | {m.envelope_cv:.2f} | "
                      f"{_fmt(r.static_tip_deflection_over_h)} |"
                      + (f" CLIPPED {100 * r.accelerometer_clipped_fraction:.2g} %" if r.accelerometer_clipped_fraction > 0 else ""))
+    lines += _skipped_rows(skipped_dwells)
+    if skipped_dwells:
+        lines += ["", f"{len(skipped_dwells)} set point(s) of the sweep not analysed: the rows marked 'not analysed' "
+                      "say why (the end of the recording or an event cut them, the fan did not settle in time, or "
+                      "their data were lost)."]
     lines += ["", "## Figures", ""]
     for name, caption in figs:
         lines += [f"![{caption}]({name})", "", caption, ""]
@@ -453,6 +464,17 @@ def write_report(
     path = out / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
+
+
+def _skipped_rows(skipped_dwells: Sequence[dict]) -> list[str]:
+    """The dwell table's rows of the set points not analysed (15 cells: angle, speed, 'not analysed', why)."""
+    lines = []
+    for sk in sorted(skipped_dwells, key=lambda s: (_f(s.get("alpha_deg")), _f(s.get("speed_mps")))):
+        reason = str(sk.get("reason") or sk.get("status", "skipped")).replace("|", "/")
+        lines.append(f"| {_fmt(sk.get('alpha_deg'), 3)} | {_f(sk.get('speed_mps')):.1f} | not analysed | "
+                     f"{reason} (t = {_f(sk.get('start_s')):.2f} .. {_f(sk.get('end_s')):.2f} s) |"
+                     + " - |" * 11)
+    return lines
 
 
 def _trend_cell(m) -> str:

@@ -29,7 +29,7 @@ from analysis.processing.lco import LcoCriterion, ResponseMetrics, response_metr
 from analysis.processing.onset import OnsetEstimate, SubcriticalEstimate, flutter_onset, zero_damping_speed
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import AnalysisInputError, Recording
-from analysis.processing.segmentation import Dwell, find_dwells, find_wind_off
+from analysis.processing.segmentation import Dwell, SkippedDwell, find_dwells, find_wind_off, missing_set_points
 from analysis.prediction.identify import DwellIdentification
 from analysis.prediction.predict import AnglePrediction, predict_angle
 from analysis.processing.spectra import dominant_peak
@@ -389,12 +389,15 @@ def analyse_dwells(
     calibration: Calibration,
     thickness_m: float | None = None,
     settings: AnalysisSettings = AnalysisSettings(),
-    on_skipped: Callable[[Dwell, list[tuple[float, float]]], None] | None = None,
+    on_skipped: Callable[..., None] | None = None,
 ) -> list[DwellResult]:
     """Segment the sweep and analyse every dwell (module docstring).
 
-    A dwell whose samples (with the integration margin) touch a span where the recording lost data
-    (``recording.damaged_s``) is not analysed: ``on_skipped(dwell, spans)`` is told instead.
+    Every set point of the sweep is either analysed or told to ``on_skipped(dwell, spans, reason)``: a
+    dwell whose samples (with the integration margin) touch a span where the recording lost data
+    (``recording.damaged_s``; ``spans`` lists them, reason ``"data lost"``), and each set point that gives no
+    dwell at all (:class:`analysis.processing.segmentation.SkippedDwell`: cut by the end of the recording or
+    an event, never settled, too short, or commanded but absent from the tunnel state; ``spans`` empty).
 
     Returns
     -------
@@ -409,7 +412,13 @@ def analyse_dwells(
     if recording.tunnel is None:
         raise AnalysisInputError("the recording has no tunnel-state channel: cannot find the dwells")
     h = resolve_thickness_m(recording, calibration, thickness_m)
-    dwells = find_dwells(recording.tunnel, recording.events, settings.settle_s, min_duration_s=settings.min_duration_s)
+    unanalysable: list[SkippedDwell] = []
+    dwells = find_dwells(recording.tunnel, recording.events, settings.settle_s, min_duration_s=settings.min_duration_s,
+                         skipped=unanalysable)
+    unanalysable += missing_set_points(recording.tunnel, recording.events)
+    if on_skipped is not None:
+        for s in sorted(unanalysable, key=lambda s: s.start_s):
+            on_skipped(s, [], s.reason)
     if not dwells:
         raise AnalysisInputError("no settled dwell in the recording (tunnel never held a speed set point)")
     loaded = _static_load_intervals(recording)
@@ -421,7 +430,7 @@ def analyse_dwells(
         lost = recording.damage_touching(d.start_s - margin_s, d.end_s + margin_s)
         if lost:
             if on_skipped is not None:
-                on_skipped(d, lost)
+                on_skipped(d, lost, "data lost")
             continue
         _, disp, fs = dwell_displacement(recording, calibration, d.start_s, d.end_s, settings.highpass_hz)
         metrics = response_metrics(disp, fs, h, max(settings.fmin_hz, settings.highpass_hz), settings.fmax_hz, settings.criterion)

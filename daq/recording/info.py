@@ -11,7 +11,7 @@ from daq.recording.mcapfile import Damage, check_mcap_file
 from daq.recording.reader import ALL_KINDS, iter_messages, open_recording_file
 from daq.recording.schema_compat import schema_support
 from daq.recording.segments import existing_segments
-from daq.recording.sequence import gaps_in
+from daq.recording.sequence import declared_block_samples, gaps_in, malformed_blocks
 from daq.wire import strict_json
 
 __all__ = ["describe", "format_info"]
@@ -32,10 +32,14 @@ def _decode_json_values(d: dict[str, str]) -> dict[str, Any]:
     return out
 
 
-def _scan_messages(p: Path, decode: frozenset[str], damage: list[Damage], layout: McapLayout, buf: Any
+def _scan_messages(p: Path, decode: frozenset[str], damage: list[Damage], layout: McapLayout, buf: Any,
+                   block_lengths: dict[tuple[str, str], list[int]] | None = None,
                    ) -> tuple[dict[tuple[str, str], list[tuple[int, float]]], dict[str, list[int]], dict[str, int],
                               dict[str, int]]:
-    """Sequence numbers per (topic, run), log-time span, message count and sensor samples per topic, of one open file."""
+    """Sequence numbers per (topic, run), log-time span, message count and sensor samples per topic, of one open file.
+
+    ``block_lengths``, when given, receives every sensor block's sample count per (topic, run).
+    """
     sequences: dict[tuple[str, str], list[tuple[int, float]]] = {}
     log_span: dict[str, list[int]] = {}
     counts: dict[str, int] = {}
@@ -49,7 +53,27 @@ def _scan_messages(p: Path, decode: frozenset[str], damage: list[Damage], layout
         span[0], span[1] = min(span[0], log_ns), max(span[1], log_ns)
         if m is not None:
             sequences.setdefault((topic, m.run_id), []).append((int(m.sequence), log_ns / 1e9))
+            if block_lengths is not None and parsed.topic == "sensor":
+                block_lengths.setdefault((topic, m.run_id), []).append(len(m.values))
     return sequences, log_span, counts, samples
+
+
+def _malformed_blocks(block_lengths: dict[tuple[str, str], list[int]], metadata: list[tuple[str, dict[str, str]]]
+                      ) -> list[dict[str, Any]]:
+    """Per (sensor topic, run): the blocks whose length is not the run's declared block size."""
+    config = {d.get("run_id", ""): d.get("config_toml") for name, d in metadata if name == "run"}
+    per_run: dict[str, list[int]] = {}
+    for (_, run_id), lengths in block_lengths.items():
+        per_run.setdefault(run_id, []).extend(lengths)
+    out = []
+    for (topic, run_id), lengths in sorted(block_lengths.items()):
+        declared = declared_block_samples(config.get(run_id), per_run[run_id])
+        bad = malformed_blocks(lengths, declared)
+        if bad.any():
+            values, counts = np.unique(np.asarray(lengths)[bad], return_counts=True)
+            out.append({"topic": topic, "run_id": run_id, "declared_samples": declared, "count": int(bad.sum()),
+                        "lengths": {str(int(v)): int(c) for v, c in zip(values, counts)}})
+    return out
 
 
 def _topic(parsed: Any) -> str:
@@ -65,8 +89,9 @@ def describe(path: str | Path) -> dict[str, Any]:
     ``fully_supported``: see :mod:`daq.recording.schema_compat`), ``messages``, ``start_s``/``end_s``
     (log time = simulation time, s), ``channels`` (topic, schema, count, sequence range per run, and
     ``samples`` of each sensor channel: the samples its decoded blocks hold),
-    ``runs`` (from the ``run`` metadata), ``gaps`` (recomputed from the wire sequence numbers, per topic
-    and run), ``recorder_gaps`` (the ``gap`` metadata the recorder wrote), ``events`` (calibration,
+    ``runs`` (from the ``run`` metadata), ``malformed_blocks`` (sensor blocks whose length is not the run's
+    declared block size, per topic and run: count, declared size, lengths seen), ``gaps`` (recomputed from
+    the wire sequence numbers, per topic and run), ``recorder_gaps`` (the ``gap`` metadata the recorder wrote), ``events`` (calibration,
     alarm, run start/end metadata), ``summary`` (the recorder's ``recording_summary``), ``attachments``,
     ``segments`` (the other files of the same recording), ``summary_section`` (intact, or scanned),
     ``damage`` (every damaged stretch found and skipped, :class:`daq.recording.mcapfile.Damage`).
@@ -94,7 +119,8 @@ def describe(path: str | Path) -> dict[str, Any]:
         info["attachments"] = list(layout.attachments)
         # a newer schema's messages are not decoded with this one; RunInfo carries no sequence
         decode = ALL_KINDS - {"run"} if support.status in ("full", "unknown") else frozenset()
-        sequences, log_span, counts, samples = _scan_messages(p, decode, damage, layout, mm)
+        block_lengths: dict[tuple[str, str], list[int]] = {}
+        sequences, log_span, counts, samples = _scan_messages(p, decode, damage, layout, mm, block_lengths)
     channel_list = []
     for cid, ch in sorted(layout.channels.items()):
         schema = layout.schemas.get(ch.schema_id)
@@ -147,6 +173,7 @@ def describe(path: str | Path) -> dict[str, Any]:
         else:
             others.setdefault(name, []).append(_decode_json_values(d))
     info["runs"] = runs
+    info["malformed_blocks"] = _malformed_blocks(block_lengths, metadata)
     info["recorder_gaps"] = recorder_gaps
     info["events"] = events
     info["summary"] = others.pop("recording_summary", [None])[-1]
@@ -187,6 +214,16 @@ def format_info(info: dict[str, Any]) -> str:
                          f"(seq {g['expected_sequence']}..{g['received_sequence'] - 1}) at t = {g['t_s']:.3f} s")
     else:
         lines.append("  gaps: none")
+    bad = info.get("malformed_blocks", [])
+    if bad:
+        lines.append(f"  MALFORMED BLOCKS: {sum(b['count'] for b in bad)} (length not the run's declared block size; "
+                     "kept out of the analysis)")
+        for b in bad[:20]:
+            lengths = ", ".join(f"{n} x {k} samples" for k, n in b["lengths"].items())
+            lines.append(f"    {b['topic']} run {b['run_id'][:8]}: {b['count']} block(s), declared "
+                         f"{b['declared_samples']}: {lengths}")
+    else:
+        lines.append("  malformed blocks: none")
     for e in info["events"]:
         lines.append(f"  {e['name']}: " + ", ".join(f"{k}={v}" for k, v in e.items() if k != "name"))
     if info["summary"]:

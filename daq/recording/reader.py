@@ -21,6 +21,11 @@ deeply nested JSON), and a block that goes back in time, is skipped with a :clas
 instead of refusing the file. The recorder's ``vwt/<rig>/foreign`` and ``vwt/<rig>/rejected`` channels are
 not data keys of the schema and are ignored like any channel this reader does not know.
 
+A sensor block whose length is not the run's declared block size (the RunInfo configuration's
+``instruments.daq.block_samples``, else the most common length of the run's blocks) is kept out of
+``t_s``/``values_v`` and listed in the channel's ``malformed_*`` arrays: it was received (no gap), but its
+samples cannot be trusted to be where its ``t0_s`` and period put them.
+
 Per-sample times are rebuilt from each block's ``t0_s`` and ``sample_period_s``:
 ``t = t0_s + k * sample_period_s``, k = 0..n-1 within the block.
 
@@ -42,7 +47,7 @@ from daq.wire import strict_json
 from daq.recording.mcapfile import Damage, McapFileError, check_mcap_file
 from daq.recording.schema_compat import check_supported, schema_support
 from daq.recording.segments import existing_segments
-from daq.recording.sequence import gaps_in
+from daq.recording.sequence import declared_block_samples, gaps_in, malformed_blocks
 from daq.recording.validation import invalid_reason, nonfinite_reason
 from daq.recording.message_stream import ALL_KINDS, iter_messages, iter_raw_messages, open_recording_file
 from daq.recording.types import (_STATE_FIELDS, EventRecord, McapRecording, Run, SensorChannel, StateChannel,
@@ -170,21 +175,34 @@ class _SensorAcc:
         self.seq.append(m.sequence)
         self.last = m
 
-    def build(self, name: str, topic: str, run_id: str) -> SensorChannel:
+    def lengths(self) -> np.ndarray:
+        """Sample count of every block received, shape (n_blocks,)."""
+        return np.array([v.size for v in self.values], dtype=np.int64)
+
+    def build(self, name: str, topic: str, run_id: str, declared: int | None = None) -> SensorChannel:
         idx = _order(self.seq)
         idx = idx[_forward_only(np.asarray(self.t0)[idx], True, topic)]
+        all_seq = np.asarray(self.seq, dtype=np.int64)[idx]
+        all_t0 = np.asarray(self.t0)[idx]
+        bad = malformed_blocks([self.values[i].size for i in idx], declared)
+        gaps = gaps_in(topic, run_id, all_seq, all_t0)  # a malformed block was received: not a gap
+        bad_idx, idx = idx[bad], idx[~bad]
         values = [self.values[i] for i in idx]
         counts = np.array([v.size for v in values], dtype=np.int64)
         t0 = np.asarray(self.t0)[idx]
-        dt = np.asarray(self.dt)[idx]
+        dt = np.asarray(self.dt)[idx] if idx.size else np.asarray(self.dt)[bad_idx][:1]
         seq = np.asarray(self.seq, dtype=np.int64)[idx]
         m = self.last
         return SensorChannel(
-            name=name, t_s=_sample_times(t0, dt, counts),
+            name=name, t_s=_sample_times(t0, dt[: t0.size], counts) if t0.size else np.zeros(0),
             values_v=np.concatenate(values) if values else np.zeros(0, np.float32),
             sample_period_s=float(dt[0]), unit=m.unit, range_min_v=m.range_min_v, range_max_v=m.range_max_v,
             resolution_v=m.resolution_v, bits=int(m.bits), sequence=seq, block_t0_s=t0, block_samples=counts,
-            sample_periods_s=dt, gaps=gaps_in(topic, run_id, seq, t0))
+            sample_periods_s=dt[: t0.size], gaps=gaps,
+            malformed_sequence=np.asarray(self.seq, dtype=np.int64)[bad_idx],
+            malformed_t0_s=np.asarray(self.t0, dtype=np.float64)[bad_idx],
+            malformed_samples=np.array([self.values[i].size for i in bad_idx], dtype=np.int64),
+            declared_block_samples=declared)
 
 
 class _TruthAcc:
@@ -320,9 +338,18 @@ class _RunAccumulator:
         elif kind == "run" and r.info is None:
             r.info = m
 
+    def declared_block_samples(self, rk: tuple[str, str, int]) -> int | None:
+        """The run's declared sensor block size (its RunInfo's configuration, else its most common block)."""
+        info = self.runs[rk].info
+        lengths = [acc.lengths() for key, acc in self.sensors.items() if key[:3] == rk]
+        return declared_block_samples(getattr(info, "config_toml", None),
+                                      np.concatenate(lengths) if lengths else np.zeros(0, np.int64))
+
     def build(self) -> list[Run]:
+        declared = {rk: self.declared_block_samples(rk) for rk in self.runs}
         for (rig, run_id, inst, name), acc in self.sensors.items():
-            self.runs[(rig, run_id, inst)].sensors[name] = acc.build(name, wire.sensor_key(rig, name), run_id)
+            self.runs[(rig, run_id, inst)].sensors[name] = acc.build(name, wire.sensor_key(rig, name), run_id,
+                                                                     declared[(rig, run_id, inst)])
         for (rig, run_id, inst), tacc in self.truths.items():
             self.runs[(rig, run_id, inst)].truth = tacc.build(wire.truth_key(rig), run_id)
         for (rig, run_id, inst), sacc in self.states.items():

@@ -2,6 +2,11 @@
 
 :class:`SequenceTracker` follows a live stream message by message (the recorder); :func:`gaps_in` finds the
 same gaps in a recorded, ordered sequence column at once (the reader).
+
+Blocks of the wrong length: every sensor block of a run must hold the run's declared block size
+(:func:`declared_block_samples`: the RunInfo configuration's ``instruments.daq.block_samples``, else the
+most common length of the run's sensor blocks); :func:`malformed_blocks` flags the others, which the reader
+keeps out of the data and ``daq info`` counts.
 """
 
 from __future__ import annotations
@@ -11,7 +16,47 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Gap", "SequenceTracker", "gaps_in"]
+__all__ = ["Gap", "SequenceTracker", "gaps_in", "declared_block_samples", "malformed_blocks"]
+
+
+def declared_block_samples(config_toml: str | None, lengths: Any = ()) -> int | None:
+    """The block size a run declared, samples per sensor block.
+
+    Parameters
+    ----------
+    config_toml : str or None
+        The RunInfo's configuration TOML (``[instruments.daq] block_samples``); unreadable or absent: ignored.
+    lengths : array-like of int
+        The run's sensor block lengths: their most common value (the smallest on a tie) when the TOML does
+        not say.
+
+    Returns
+    -------
+    int or None
+        None when neither says (no TOML, no block).
+    """
+    import tomllib
+
+    if config_toml:
+        try:
+            value = tomllib.loads(config_toml).get("instruments", {}).get("daq", {}).get("block_samples")
+        except (tomllib.TOMLDecodeError, AttributeError, RecursionError):
+            value = None
+        if isinstance(value, int) and not isinstance(value, bool) and value > 0:
+            return int(value)
+    lengths = np.asarray(lengths, dtype=np.int64).ravel()
+    if lengths.size == 0:
+        return None
+    values, counts = np.unique(lengths, return_counts=True)
+    return int(values[np.argmax(counts)])
+
+
+def malformed_blocks(lengths: Any, declared: int | None) -> np.ndarray:
+    """Boolean mask of the blocks whose length is not ``declared`` (all False when nothing is declared)."""
+    lengths = np.asarray(lengths, dtype=np.int64).ravel()
+    if declared is None:
+        return np.zeros(lengths.shape, dtype=bool)
+    return lengths != int(declared)
 
 
 @dataclass(frozen=True)

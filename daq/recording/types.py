@@ -40,6 +40,12 @@ class SensorChannel:
     sequence, block_t0_s, block_samples, sample_periods_s : ndarray (n_blocks,)
         Per block: sequence number, first-sample time (s), sample count, period (s).
     gaps : list of Gap
+    malformed_sequence, malformed_t0_s, malformed_samples : ndarray (n_malformed,)
+        Blocks kept OUT of the data because their length is not the run's declared block size
+        (:func:`daq.recording.sequence.declared_block_samples`): sequence number, first-sample time (s) and
+        length. They were received (not gaps), but their samples are not in ``t_s``/``values_v``.
+    declared_block_samples : int or None
+        The run's declared block size, samples.
     """
 
     name: str
@@ -56,6 +62,17 @@ class SensorChannel:
     block_samples: np.ndarray
     sample_periods_s: np.ndarray
     gaps: list[Gap]
+    malformed_sequence: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    malformed_t0_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    malformed_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    declared_block_samples: int | None = None
+
+    @property
+    def malformed_spans_s(self) -> list[tuple[float, float]]:
+        """Time spans (s) of the malformed blocks: each from its first sample to one declared block later."""
+        n = self.declared_block_samples or 0
+        return [(float(t0), float(t0 + max(n, int(k)) * self.sample_period_s))
+                for t0, k in zip(self.malformed_t0_s, self.malformed_samples)]
 
     @property
     def sample_rate_hz(self) -> float:

@@ -144,7 +144,8 @@ def _max_depth(raw: bytes) -> int:
     return int(np.cumsum(step).max(initial=0))
 
 
-def loads_bounded(raw: bytes | str, origin: str, max_bytes: int = MAX_FILE_BYTES, max_depth: int = MAX_DEPTH) -> Any:
+def loads_bounded(raw: bytes | str, origin: str, max_bytes: int = MAX_FILE_BYTES, max_depth: int = MAX_DEPTH,
+                  strict: bool = True) -> Any:
     """Parse strict JSON of bounded size and nesting.
 
     Parameters
@@ -155,6 +156,8 @@ def loads_bounded(raw: bytes | str, origin: str, max_bytes: int = MAX_FILE_BYTES
         What it is, for the message (e.g. ``"cal.json: calibration file"``).
     max_bytes, max_depth : int
         Bounds on the size (bytes) and on the nesting depth.
+    strict : bool
+        Refuse ``NaN``/``Infinity`` (default); False reads them as floats (files of older versions).
 
     Raises
     ------
@@ -172,7 +175,9 @@ def loads_bounded(raw: bytes | str, origin: str, max_bytes: int = MAX_FILE_BYTES
     except UnicodeDecodeError as exc:
         raise JsonInputError(f"{origin}: not UTF-8 text (byte {exc.start})") from None
     try:
-        return json.loads(text, object_pairs_hook=unique_object_pairs, parse_constant=_refuse_constant)
+        if strict:  # no NaN/Infinity, no key twice in an object (as :func:`loads`)
+            return json.loads(text, object_pairs_hook=unique_object_pairs, parse_constant=_refuse_constant)
+        return json.loads(text)
     except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
         line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise JsonInputError(f"{origin}: not valid JSON: {line[:200]}") from None
@@ -224,7 +229,7 @@ def read_regular_file(path: str | os.PathLike[str], origin: str, max_bytes: int)
 
 
 def load_file(path: str | os.PathLike[str], what: str, max_bytes: int = MAX_FILE_BYTES,
-              max_depth: int = MAX_DEPTH) -> Any:
+              max_depth: int = MAX_DEPTH, strict: bool = True) -> Any:
     """Strict JSON of a regular file of bounded size and nesting.
 
     Parameters
@@ -233,6 +238,8 @@ def load_file(path: str | os.PathLike[str], what: str, max_bytes: int = MAX_FILE
     what : str
         What the file is (``"calibration file"``), for the message ``"<path>: <what>: ..."``.
     max_bytes, max_depth : int
+    strict : bool
+        See :func:`loads_bounded`.
 
     Raises
     ------
@@ -242,4 +249,4 @@ def load_file(path: str | os.PathLike[str], what: str, max_bytes: int = MAX_FILE
         For anything else (one line naming the file).
     """
     origin = f"{os.fspath(path)}: {what}"
-    return loads_bounded(read_regular_file(path, origin, max_bytes), origin, max_bytes, max_depth)
+    return loads_bounded(read_regular_file(path, origin, max_bytes), origin, max_bytes, max_depth, strict)

@@ -10,6 +10,7 @@ the real nodes would be. It is not the tunnel node: the signals are the syntheti
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -21,12 +22,16 @@ __all__ = ["write_recording_mcap"]
 
 def write_recording_mcap(recording: Recording, out: str | Path, rig: str = "default", run_id: str = "synthetic-run",
                          block_samples: int = 200, range_v: float = 10.0, bits: int = 16,
-                        chunk_size_bytes: int = 1024 * 1024) -> Path:
+                        chunk_size_bytes: int = 1024 * 1024, block_values: Callable | None = None,
+                        drop: Callable[[str, float], bool] | None = None) -> Path:
     """Write ``recording`` to ``out`` (overwrites) and return the path.
 
     Sensor samples are assumed on a uniform clock; the configuration TOML of the RunInfo is the defaults
     updated with ``recording.description``. ``chunk_size_bytes``: the recorder's MCAP chunk size (smaller
-    chunks: more of them, for the corruption tests).
+    chunks: more of them, for the corruption tests). ``block_values(channel, sequence, values) -> values``
+    changes what a sensor block carries (a faulty DAQ: blocks of the wrong length); ``drop(kind, t_s)``
+    leaves out the sensor (kind ``"sensor"``), state and event messages it is true for (lost in a gap:
+    their sequence numbers are missing, as on the wire).
     """
     from daq import wire
     from daq.recorder.recorder import Recorder, RecorderOptions
@@ -46,6 +51,10 @@ def write_recording_mcap(recording: Recording, out: str | Path, rig: str = "defa
         key = wire.sensor_key(rig, name)
         for seq, i0 in enumerate(range(0, sig.times_s.size, block_samples)):
             vals = sig.values[i0 : i0 + block_samples]
+            if block_values is not None:
+                vals = np.asarray(block_values(name, seq, vals))
+            if drop is not None and drop("sensor", float(sig.times_s[i0])):
+                continue
             msg = wire.SensorBlock(rig=rig, channel=name, run_id=run_id, sequence=seq, t0_s=float(sig.times_s[i0]),
                                    sample_period_s=period, values=vals.astype(np.float32).tolist(), unit="V",
                                    range_min_v=-range_v, range_max_v=range_v, resolution_v=lsb, bits=bits)
@@ -62,7 +71,8 @@ def write_recording_mcap(recording: Recording, out: str | Path, rig: str = "defa
                 speed_mps=float(st.speed_mps[k]), alpha_deg=float(st.alpha_deg[k]), air_density_kg_m3=1.225,
                 run_state=wire.RunState.RUNNING if st.running[k] else wire.RunState.IDLE, segment_id=segment,
             )
-            messages.append((float(st.times_s[k]), 2, key, msg.SerializeToString()))
+            if drop is None or not drop("state", float(st.times_s[k])):
+                messages.append((float(st.times_s[k]), 2, key, msg.SerializeToString()))
     key = wire.event_key(rig)
     events = sorted(recording.events, key=lambda e: e.time_s)
     end_t = max([m[0] for m in messages] + [e.time_s for e in events]) + 0.1
@@ -73,7 +83,8 @@ def write_recording_mcap(recording: Recording, out: str | Path, rig: str = "defa
             kind = wire.EventKind.COMMAND
         msg = wire.Event(rig=rig, run_id=run_id, sequence=seq, t_s=float(e.time_s), kind=kind, text=e.kind,
                          payload_json=strict_json.dumps(dict(e.payload)))
-        messages.append((float(e.time_s), 3, key, msg.SerializeToString()))
+        if drop is None or not drop("event", float(e.time_s)):
+            messages.append((float(e.time_s), 3, key, msg.SerializeToString()))
     end = wire.Event(rig=rig, run_id=run_id, sequence=len(events), t_s=end_t, kind=wire.EventKind.RUN_END,
                      text="run end", payload_json="{}")
     messages.append((end_t, 4, key, end.SerializeToString()))
