@@ -69,14 +69,15 @@ def _print_json(obj: Any) -> None:
     sys.stdout.write("\n")
 
 
-def _load(files: Sequence[str], rig: str | None = None) -> list[Recording]:
+def _load(files: Sequence[str], rig: str | None = None, stream: bool = False) -> list[Recording]:
+    """The recordings; ``stream``: their channels read dwell by dwell from the files (lco, flutter, report)."""
     from analysis.inputs.daq_input import load_recordings
 
     out: list[Recording] = []
     for f in files:
         if not Path(f).exists():
             raise AnalysisInputError(f"{f}: no such file")
-        out += load_recordings(f, rig, warn=_warn)
+        out += load_recordings(f, rig, warn=_warn, stream=stream)
     return out
 
 
@@ -101,7 +102,7 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
     cal = load_calibration(args.calibration)
     from analysis.inputs.daq_input import DamagedRecordingError
 
-    recordings = _load(args.files, args.rig)
+    recordings = _load(args.files, args.rig, stream=True)
     results = []
     swept = []
     skipped: list[dict[str, Any]] = []

@@ -85,7 +85,7 @@ def damaged_spans_s(run: Any, damage: Any = ()) -> tuple[tuple[float, float], ..
     """
     spans: list[tuple[float, float]] = []
     for ch in run.sensors.values():
-        if ch.t_s.size:  # blocks of the wrong length, kept out of the data: what they covered is lost
+        if ch.block_samples.size:  # blocks of the wrong length, kept out of the data: what they covered is lost
             spans += getattr(ch, "malformed_spans_s", [])
         if ch.sequence.size >= 2:
             ends = ch.block_t0_s + ch.block_samples * ch.sample_periods_s
@@ -107,7 +107,7 @@ def damaged_spans_s(run: Any, damage: Any = ()) -> tuple[tuple[float, float], ..
     return tuple(merged)
 
 
-def recording_from_run(run: Any, source: str = "", damage: Any = ()) -> Recording:
+def recording_from_run(run: Any, source: str = "", damage: Any = (), window_reader: Any = None) -> Recording:
     """Convert one :class:`daq.recording.reader.Run` to a :class:`Recording`.
 
     Parameters
@@ -118,6 +118,9 @@ def recording_from_run(run: Any, source: str = "", damage: Any = ()) -> Recordin
         Name for reports (file and run id).
     damage : iterable of daq.recording.mcapfile.Damage
         What the reader skipped: with the run's gaps, it gives the recording's ``damaged_s``.
+    window_reader : daq.recording.windows.SensorWindowReader, optional
+        When given (the run was loaded without its samples), the channels are
+        :class:`analysis.inputs.streamed.StreamedSignal` objects reading their windows from the file.
 
     Returns
     -------
@@ -125,11 +128,17 @@ def recording_from_run(run: Any, source: str = "", damage: Any = ()) -> Recordin
     """
     from daq import wire  # the reader's schema, for the run-state numbers
 
-    def signal(name: str) -> Signal | None:
+    def signal(name: str) -> Any:
         ch = run.sensors.get(name)
-        if ch is None or ch.t_s.size == 0:
+        if ch is None or ch.block_samples.size == 0:
             return None
         full_scale = max(abs(float(ch.range_min_v)), abs(float(ch.range_max_v))) or None
+        if window_reader is not None:
+            from analysis.inputs.streamed import StreamedSignal
+
+            last = float(ch.block_t0_s[-1] + ch.block_samples[-1] * ch.sample_periods_s[-1])
+            return StreamedSignal(window_reader, name, ch.unit or "V", name, full_scale, float(ch.sample_period_s),
+                                  (float(ch.block_t0_s[0]), last))
         return Signal(np.asarray(ch.t_s, dtype=float), np.asarray(ch.values_v, dtype=float), ch.unit or "V", name,
                       full_scale)
 
@@ -159,11 +168,18 @@ def recording_from_run(run: Any, source: str = "", damage: Any = ()) -> Recordin
     )
 
 
-def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None) -> list[Recording]:
+def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None, stream: bool = False
+                    ) -> list[Recording]:
     """Load every run of an MCAP recording (and its numbered segments) as :class:`Recording` objects.
 
     ``rig`` keeps only the runs of that rig (a campaign's DAQ may record several rigs in one file). The
     damage the reader skipped is told to ``warn`` (one line each) and marks the runs' ``damaged_s``.
+
+    ``stream``: load the tunnel state, the events and each channel's block accounting only, and give each
+    run channels that read their samples window by window from the file
+    (:class:`analysis.inputs.streamed.StreamedSignal`): for the per-dwell analyses, whose memory is then
+    one dwell's samples whatever the recording's length. A file that cannot be read by windows (several
+    segments, a damaged summary, a restarted run) is loaded whole instead.
 
     Raises
     ------
@@ -174,7 +190,18 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None) 
     from daq.recording.reader import load_recording
 
     try:
-        rec = load_recording(path, include_truth=False)
+        rec = load_recording(path, include_truth=False, sensor_values=not stream)
+        readers: dict[int, Any] = {}
+        if stream:
+            from daq.recording.windows import window_reader_for
+
+            for r in rec.runs:
+                declared = next((ch.declared_block_samples for ch in r.sensors.values()), None)
+                reader = window_reader_for(rec, r, declared)
+                if reader is None:  # cannot be read by windows: whole, as without stream
+                    rec, readers = load_recording(path, include_truth=False), {}
+                    break
+                readers[id(r)] = reader
     except OSError as exc:
         raise AnalysisInputError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except (McapFileError, ValueError) as exc:
@@ -187,7 +214,7 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None) 
             bad = np.asarray(getattr(ch, "malformed_sequence", ()))
             if bad.size and warn is not None:
                 lengths = ", ".join(str(int(k)) for k in np.unique(ch.malformed_samples))
-                left = ("none left: the channel is not analysed" if ch.t_s.size == 0 else
+                left = ("none left: the channel is not analysed" if ch.block_samples.size == 0 else
                         "kept out of the analysis (dwells that touch them are skipped)")
                 warn(f"warning: {path}: run {r.run_id}: {bad.size} {ch.name} block(s) of {lengths} samples, not the "
                      f"run's declared {ch.declared_block_samples}: {left}")
@@ -200,4 +227,4 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None) 
     # the reader's damage spans are simulation times: unambiguous only when the file holds one run (every
     # run's gaps are its own)
     damage = rec.damage if len(rec.runs) == 1 else ()
-    return [recording_from_run(r, f"{name}:{r.run_id}" if many else name, damage) for r in runs]
+    return [recording_from_run(r, f"{name}:{r.run_id}" if many else name, damage, readers.get(id(r))) for r in runs]

@@ -22,7 +22,7 @@ from daq.recording.records import RecordDamage, parse_chunk, parse_record
 from daq.recording.scan import ScannedRecord, scan_data_section
 from daq.recording.mcapfile import Damage, check_mcap_file
 
-__all__ = ["ALL_KINDS", "iter_messages", "iter_raw_messages", "open_recording_file"]
+__all__ = ["ALL_KINDS", "iter_messages", "iter_raw_messages", "iter_chunk_messages", "open_recording_file"]
 
 
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
@@ -88,7 +88,25 @@ def _file_messages(buf: Any, layout: McapLayout, damage: list[Damage]) -> Iterat
     if layout.scanned is not None:
         yield from _scanned_messages(layout.scanned, channels, path, damage)
         return
-    for ref in layout.chunks:
+    yield from iter_chunk_messages(buf, layout, layout.chunks, damage, channels)
+    if not layout.chunks and layout.statistics is not None and layout.statistics.message_count:
+        # an unchunked file: its messages are top-level records
+        for r in scan_data_section(buf, path, damage):
+            if r.opcode == Opcode.MESSAGE and r.content.channel_id in channels:
+                m = r.content
+                yield channels[m.channel_id].topic, m.data, m.log_time, m.publish_time, m.sequence
+
+
+def iter_chunk_messages(buf: Any, layout: McapLayout, refs: Iterable[ChunkRef], damage: list[Damage],
+                        channels: dict[int, Any] | None = None) -> Iterator[tuple[str, bytes, int, int, int]]:
+    """(topic, data, log_time_ns, publish_time_ns, sequence) of the messages of some chunks of the chunk index.
+
+    Each chunk is checked as :func:`iter_messages` checks it (a damaged one is skipped and appended to
+    ``damage``); random access by time reads only the chunks whose span it needs.
+    """
+    path = str(layout.path)
+    channels = dict(layout.channels) if channels is None else channels
+    for ref in refs:
         body = memoryview(buf)[ref.offset + 9:ref.offset + ref.length]
         try:
             if ref.length < 9 or buf[ref.offset] != Opcode.CHUNK or \
@@ -102,12 +120,6 @@ def _file_messages(buf: Any, layout: McapLayout, damage: list[Damage]) -> Iterat
         finally:
             body.release()
         yield from _chunk_messages(chunk.records, channels, ref, path, damage)
-    if not layout.chunks and layout.statistics is not None and layout.statistics.message_count:
-        # an unchunked file: its messages are top-level records
-        for r in scan_data_section(buf, path, damage):
-            if r.opcode == Opcode.MESSAGE and r.content.channel_id in channels:
-                m = r.content
-                yield channels[m.channel_id].topic, m.data, m.log_time, m.publish_time, m.sequence
 
 
 def _scanned_messages(scanned: list[ScannedRecord], channels: dict[int, Any], path: str, damage: list[Damage]

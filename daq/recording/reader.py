@@ -157,7 +157,8 @@ def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) ->
 
 
 class _SensorAcc:
-    def __init__(self) -> None:
+    def __init__(self, keep_values: bool = True) -> None:
+        self.keep_values = keep_values
         self.values: list[np.ndarray] = []
         self.t0: list[float] = []
         self.dt: list[float] = []
@@ -169,7 +170,8 @@ class _SensorAcc:
         why = nonfinite_reason("values", values)
         if why is not None:
             raise McapFileError(why)
-        self.values.append(values)
+        # without the values, an empty array of the block's length (no memory) stands for it
+        self.values.append(values if self.keep_values else np.broadcast_to(np.float32(0.0), values.shape))
         self.t0.append(m.t0_s)
         self.dt.append(m.sample_period_s)
         self.seq.append(m.sequence)
@@ -187,14 +189,14 @@ class _SensorAcc:
         bad = malformed_blocks([self.values[i].size for i in idx], declared)
         gaps = gaps_in(topic, run_id, all_seq, all_t0)  # a malformed block was received: not a gap
         bad_idx, idx = idx[bad], idx[~bad]
-        values = [self.values[i] for i in idx]
-        counts = np.array([v.size for v in values], dtype=np.int64)
+        values = [self.values[i] for i in idx] if self.keep_values else []
+        counts = np.array([self.values[i].size for i in idx], dtype=np.int64)
         t0 = np.asarray(self.t0)[idx]
         dt = np.asarray(self.dt)[idx] if idx.size else np.asarray(self.dt)[bad_idx][:1]
         seq = np.asarray(self.seq, dtype=np.int64)[idx]
         m = self.last
         return SensorChannel(
-            name=name, t_s=_sample_times(t0, dt[: t0.size], counts) if t0.size else np.zeros(0),
+            name=name, t_s=_sample_times(t0, dt[: t0.size], counts) if t0.size and self.keep_values else np.zeros(0),
             values_v=np.concatenate(values) if values else np.zeros(0, np.float32),
             sample_period_s=float(dt[0]), unit=m.unit, range_min_v=m.range_min_v, range_max_v=m.range_max_v,
             resolution_v=m.resolution_v, bits=int(m.bits), sequence=seq, block_t0_s=t0, block_samples=counts,
@@ -297,8 +299,9 @@ def _unique_in_sequence_order(events: list) -> list:
 class _RunAccumulator:
     """Collects the decoded messages of a recording per (rig, run_id, instance) and builds the runs."""
 
-    def __init__(self, include_truth: bool) -> None:
+    def __init__(self, include_truth: bool, sensor_values: bool = True) -> None:
         self.include_truth = include_truth
+        self.sensor_values = sensor_values
         self.runs: dict[tuple[str, str, int], Run] = {}
         self.sensors: dict[tuple[str, str, int, str], _SensorAcc] = {}
         self.truths: dict[tuple[str, str, int], _TruthAcc] = {}
@@ -320,7 +323,7 @@ class _RunAccumulator:
             key = (*rk, parsed.name or "")
             acc = self.sensors.get(key)
             if acc is None:
-                acc = self.sensors[key] = _SensorAcc()
+                acc = self.sensors[key] = _SensorAcc(self.sensor_values)
             acc.add(m)
         elif kind == "truth":
             tacc = self.truths.get(rk)
@@ -392,7 +395,7 @@ def _load_file(p: Path, acc: _RunAccumulator, metadata: list[tuple[str, dict[str
 
 
 def load_recording(path: str | Path | Iterable[str | Path], segments: bool = True,
-                   include_truth: bool = True) -> McapRecording:
+                   include_truth: bool = True, sensor_values: bool = True) -> McapRecording:
     """Load a recording into numpy arrays.
 
     Parameters
@@ -403,6 +406,11 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         With a single path, also read its numbered segments (``<stem>.001<suffix>``, ...).
     include_truth : bool
         Decode the truth channel (skip it to load faster when only the instruments matter).
+    sensor_values : bool
+        Keep the sensor samples. False keeps only each channel's block accounting (sequence, ``block_t0_s``,
+        ``block_samples``, periods, gaps, malformed blocks; ``t_s`` and ``values_v`` empty): memory that
+        does not grow with the samples, for a reader that then reads windows of samples on demand
+        (:class:`daq.recording.windows.SensorWindowReader`).
 
     Returns
     -------
@@ -419,7 +427,7 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         (a McapFileError) The file was written with a newer wire schema than this reader's.
     """
     paths = _recording_paths(path, segments)
-    acc = _RunAccumulator(include_truth)
+    acc = _RunAccumulator(include_truth, sensor_values)
     metadata: list[tuple[str, dict[str, str]]] = []
     damage: list[Damage] = []
     for p in paths:
