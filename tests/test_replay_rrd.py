@@ -428,10 +428,11 @@ def test_cli_with_calibration_gives_physical_units(tmp_path, capsys):
     assert summary["exaggeration"] == 3.0 and sorted(summary["calibrated"]) == ["accelerometer", "strain"]
     run = load_recording(mcap).run()
     store = rrd_store(out)
+    # physical units are logged rounded to float32 (issue 32: float64 only adds incompressible mantissa noise)
     _t, vel = sensor_physical(store, "accelerometer")
-    np.testing.assert_allclose(vel, run.sensors["accelerometer"].values_v / 0.8, rtol=1e-12)
+    np.testing.assert_allclose(vel, run.sensors["accelerometer"].values_v / 0.8, rtol=1.2e-7)
     _t, tip = sensor_physical(store, "strain")
-    np.testing.assert_allclose(tip, 0.004 * (run.sensors["strain"].values_v.astype(float) - 0.25), rtol=1e-12)
+    np.testing.assert_allclose(tip, 0.004 * (run.sensors["strain"].values_v.astype(float) - 0.25), rtol=1.2e-7)
 
 
 def test_cli_errors_are_specific(tmp_path, capsys):

@@ -202,8 +202,8 @@ class _Replays:
         replay_log = where / "replay.log"
         cmd = python_module_command("daq.cli") + ["replay", str(self._recording), "--save", str(where / "campaign.rrd"),
                                                   "--force", "--run", run_id_of(rig, self._opts.seed + i)]
-        if calibration is not None:
-            cmd += ["--calibration", str(calibration)]
+        if calibration is not None:  # the sensors in physical units only: the .rrd of a plain replay's size
+            cmd += ["--calibration", str(calibration), "--physical-only"]
         with self._lock:
             self._futures[rig] = self._pool.submit(
                 _run_step, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), self._log,

@@ -88,7 +88,7 @@ def run_replay(args: argparse.Namespace) -> int:
     options = ReplayOptions(exaggeration=args.exaggeration, mesh_rate_hz=args.mesh_rate,
                             mesh_divisions=args.mesh_divisions, lattice=args.lattice,
                             calibration=calibration, run_id=args.run, recover=not args.no_recover,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, volts=not args.physical_only)
     if args.save:
         out = Path(args.save)
         if out.suffix != ".rrd":
@@ -155,6 +155,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lattice", action="store_true", help="draw the vortex-lattice plate panels")
     p.add_argument("--calibration", metavar="CAL.json", help="an analysis calibration file: adds velocity (m/s) "
                    "and strain tip deflection (m) channels")
+    p.add_argument("--physical-only", action="store_true", dest="physical_only",
+                   help="with --calibration: the calibrated channels in physical units only, not also in volts "
+                        "(the sensors' share of the .rrd halves; the factors are in the recording's text)")
     p.add_argument("--run", metavar="RUN_ID", help="the run to replay (default: the first of the recording)")
     p.add_argument("--no-recover", action="store_true", help="refuse a truncated recording instead of recovering it")
     p.add_argument("--force", action="store_true", help="overwrite OUT.rrd")

@@ -84,6 +84,9 @@ class ReplayOptions:
         tqdm progress bars on stderr.
     cache_dir : path or None
         Structural-model cache (default: the model cache's own default).
+    volts : bool
+        With a calibration, also the calibrated channels in volts (default); False: in physical units only
+        (half the sensors' share of the file; the campaign's ``.rrd``).
     """
 
     exaggeration: float = DEFAULT_EXAGGERATION
@@ -95,6 +98,7 @@ class ReplayOptions:
     recover: bool = True
     progress: bool = True
     cache_dir: str | Path | None = None
+    volts: bool = True
 
     def __post_init__(self) -> None:
         for name in ("exaggeration", "mesh_rate_hz"):
@@ -181,7 +185,7 @@ def convert_recording(path: str | Path, rec, options: ReplayOptions | None = Non
 
     options = options or ReplayOptions()
     summary = ReplaySummary(paths=[Path(path)], exaggeration=float(options.exaggeration))
-    logger = RunLogger(rec, summary, calibration=options.calibration, error=McapFileError)
+    logger = RunLogger(rec, summary, calibration=options.calibration, error=McapFileError, volts=options.volts)
     frames = _MeshFrames(options.mesh_rate_hz)
     with tempfile.TemporaryDirectory(prefix="vwt-replay-") as tmp:
         summary.paths, paths = _readable_paths(path, options, Path(tmp), summary)

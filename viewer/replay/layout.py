@@ -190,7 +190,9 @@ def build_blueprint(summary: LayoutFacts, live: bool = False):
     right: list[Any] = []
     order = sorted(summary.sensor_samples, key=sensor_order)
     for name in order:
-        views = [_channel_view(name, f"{name} (V)", SENSOR_VOLTS, summary.sensor_series, sensor_entity(name))]
+        views = []
+        if name not in getattr(summary, "physical_only", ()):
+            views.append(_channel_view(name, f"{name} (V)", SENSOR_VOLTS, summary.sensor_series, sensor_entity(name)))
         if name in summary.calibrated:
             views.append(_channel_view(name, f"{name}: {PHYSICAL[name][1]}", SENSOR_PHYSICAL,
                                        summary.physical_series, physical_entity(name)))

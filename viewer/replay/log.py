@@ -49,6 +49,7 @@ class ReplaySummary:
     sensor_samples: dict[str, int] = field(default_factory=dict)
     sensor_series: list[str] = field(default_factory=list)  # the series of /sensors/voltage_V, in order
     calibrated: list[str] = field(default_factory=list)
+    physical_only: list[str] = field(default_factory=list)  # calibrated channels logged without their volts
     physical_series: list[str] = field(default_factory=list)  # the series of /sensors/physical, in order
     state_rows: int = 0
     events: int = 0
@@ -339,11 +340,16 @@ class RunLogger:
         Buffered samples per entity at which a column is sent without waiting for :meth:`flush`.
     error : callable
         Builds the exception raised for a malformed message (the replay's :class:`McapFileError`).
+    volts : bool
+        With a calibration, also log the calibrated channels in volts (default). False logs them in
+        physical units only: the physical series are an exact affine function of the volts (the factors
+        are in the recording's text), and logging both doubles the sensors' share of the ``.rrd``.
     """
 
     def __init__(self, rec, summary: ReplaySummary, calibration=None, flush_samples: int = FLUSH_SAMPLES,
-                 error: Callable[[str], Exception] = ValueError) -> None:
+                 error: Callable[[str], Exception] = ValueError, volts: bool = True) -> None:
         self.rec, self.summary, self.cal, self.flush_samples, self.error = rec, summary, calibration, flush_samples, error
+        self.keep_volts = volts or calibration is None
         self.events = TextColumn(rec, EVENTS)
         self.volts = ChannelRows(rec, SENSOR_VOLTS, sensor_series_label, flush_samples)
         self.physical_rows = ChannelRows(rec, SENSOR_PHYSICAL, physical_series_label, flush_samples)
@@ -380,23 +386,30 @@ class RunLogger:
         values = np.array(m.values, dtype=np.float32)
         t = m.t0_s + np.arange(values.size) * m.sample_period_s
         calibrate = self.cal is not None and name in PHYSICAL
+        log_volts = self.keep_volts or not calibrate
         if name not in self.sensors:
             self.sensors.add(name)
             if calibrate:
                 self.summary.calibrated.append(name)
-            if not self.volts.accepts(name):  # a channel that appeared late: an entity of its own
+            if not log_volts:
+                self.summary.physical_only.append(name)
+            if log_volts and not self.volts.accepts(name):  # a channel that appeared late: an entity of its own
                 self.late_volts[name] = ScalarColumn(self.rec, sensor_entity(name), self.flush_samples)
                 _series_style(self.rec, sensor_entity(name), sensor_series_label(name))
             if calibrate and not self.physical_rows.accepts(name):
                 entity = str(physical_entity(name))
                 self.late_physical[name] = ScalarColumn(self.rec, entity, self.flush_samples)
                 _series_style(self.rec, entity, physical_series_label(name))
-        if name in self.late_volts:
+        if not log_volts:
+            pass
+        elif name in self.late_volts:
             self.late_volts[name].add(t, values)
         else:
             self.volts.add(name, t, values)
         if calibrate:
-            physical = physical_values(name, values.astype(np.float64), self.cal)
+            # rounded to float32 (24 bits, far finer than the 16-bit digitiser): float64 adds nothing but the
+            # low mantissa bits' noise, which Rerun's compression cannot remove (the volts are float32 too)
+            physical = physical_values(name, values.astype(np.float64), self.cal).astype(np.float32)
             if name in self.late_physical:
                 self.late_physical[name].add(t, physical)
             else:
@@ -466,7 +479,7 @@ class RunLogger:
             self.info = m
             self.summary.has_info = True
             names = [str(i.name) for i in m.instruments]
-            self.volts.expect(names)
+            self.volts.expect(n for n in names if self.keep_volts or self.cal is None or n not in PHYSICAL)
             if self.cal is not None:
                 self.physical_rows.expect(n for n in names if n in PHYSICAL)
             return True
@@ -486,7 +499,11 @@ class RunLogger:
             col.flush()
         for name in sorted(self.sensors, key=sensor_order):
             late = self.late_volts.get(name)
-            self.summary.sensor_samples[name] = late.total if late is not None else self.volts.total.get(name, 0)
+            sent = late.total if late is not None else self.volts.total.get(name, 0)
+            if not sent and not self.keep_volts:  # logged in physical units only
+                late_phys = self.late_physical.get(name)
+                sent = late_phys.total if late_phys is not None else self.physical_rows.total.get(name, 0)
+            self.summary.sensor_samples[name] = sent
         self.summary.sensor_series = list(self.volts.names or [])
         self.summary.physical_series = list(self.physical_rows.names or [])
         for col in self.state_cols.values():
