@@ -17,7 +17,20 @@ from typing import Any
 from daq.wire import strict_json
 from viewer.cli.replay import _divisions, _positive, spawn_viewer
 
-__all__ = ["add_parser", "run_monitor"]
+__all__ = ["add_parser", "run_monitor", "DEFAULT_VIEWER_MEMORY_LIMIT"]
+
+DEFAULT_VIEWER_MEMORY_LIMIT = "1GiB"
+"""The --spawn viewer's memory limit (past it the viewer drops the oldest data, so a day's monitor stays bounded)."""
+
+
+def _memory_limit(text: str) -> str:
+    """``NNN[KMG]iB``, ``NNN[KMG]B`` or ``NN%``: what ``rerun --memory-limit`` takes (checked, not passed blindly)."""
+    import re
+
+    t = text.strip()
+    if not re.fullmatch(r"(\d+(\.\d+)?)\s*(B|KB|MB|GB|TB|KiB|MiB|GiB|TiB|%)", t) or float(re.sub(r"[^\d.]", "", t)) <= 0:
+        raise argparse.ArgumentTypeError(f"expected a size such as 1GiB, 512MB or 25%, got {text!r}")
+    return t.replace(" ", "")
 
 
 def _sinks_factory(args: argparse.Namespace, viewer_url: str | None):
@@ -75,7 +88,7 @@ def run_monitor(args: argparse.Namespace) -> int:
     config = zenoh_config(listen=args.zenoh_listen,
                           connect=args.zenoh_connect if (args.zenoh_connect or args.zenoh_listen or args.zenoh_config)
                           else [DEFAULT_ENDPOINT], config_file=args.zenoh_config, mode=args.zenoh_mode)
-    viewer_url = spawn_viewer(args.viewer_port) if args.spawn else None
+    viewer_url = spawn_viewer(args.viewer_port, memory_limit=args.memory_limit) if args.spawn else None
     session = open_session(config)
     monitor = Monitor(session, options, _sinks_factory(args, viewer_url), save=args.save)
     previous = {}
@@ -131,6 +144,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "stream to it")
     p.add_argument("--viewer-port", type=int, default=9876, metavar="PORT", help="port of the --spawn viewer "
                    "(default 9876)")
+    p.add_argument("--memory-limit", default=DEFAULT_VIEWER_MEMORY_LIMIT, metavar="SIZE", type=_memory_limit,
+                   help="memory of the --spawn viewer (and of its server's buffer) past which it drops the oldest "
+                        f"data, e.g. 2GiB or 25%% (default {DEFAULT_VIEWER_MEMORY_LIMIT}): a monitor left on for a "
+                        "day shows the latest hours, never exhausts the machine; a viewer of --connect is "
+                        "started with its own rerun --memory-limit")
     p.add_argument("--connect", metavar="URL", help="stream to a running Rerun viewer, e.g. "
                    "rerun+http://127.0.0.1:9876/proxy")
     p.add_argument("--save", metavar="FILE.rrd", help="also write the live stream to a Rerun file (run k > 0 of the "

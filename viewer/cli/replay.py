@@ -39,8 +39,11 @@ def _divisions(text: str) -> int:
     return value
 
 
-def spawn_viewer(port: int, timeout_s: float = 20.0) -> str:
+def spawn_viewer(port: int, timeout_s: float = 20.0, memory_limit: str | None = None) -> str:
     """Start a Rerun viewer listening on 127.0.0.1:``port`` only; returns its proxy URL.
+
+    ``memory_limit`` (e.g. ``"1GiB"``, ``"10%"``): the viewer's ``--memory-limit`` (past it, the viewer drops
+    the oldest data) and its gRPC server's ``--server-memory-limit`` (what it buffers for late viewers).
 
     ``rr.spawn`` is not used: its viewer listens on all interfaces (0.0.0.0, measured with Rerun 0.41), and
     a replay has no business opening a port to the network. The viewer is detached (it outlives the
@@ -60,7 +63,8 @@ def spawn_viewer(port: int, timeout_s: float = 20.0) -> str:
         if s.connect_ex(("127.0.0.1", port)) == 0:
             raise ValueError(f"--spawn: port {port} on 127.0.0.1 is already in use (a viewer running? then use "
                              f"--connect rerun+http://127.0.0.1:{port}/proxy; or pick --viewer-port)")
-    subprocess.Popen([exe, "--bind", "127.0.0.1", "--port", str(port)], stdin=subprocess.DEVNULL,
+    limits = ["--memory-limit", memory_limit, "--server-memory-limit", memory_limit] if memory_limit else []
+    subprocess.Popen([exe, "--bind", "127.0.0.1", "--port", str(port), *limits], stdin=subprocess.DEVNULL,
                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:

@@ -375,7 +375,10 @@ class Monitor:
         run.logger.flush(final)
         if run.pending_publish_ns:  # the blocks whose samples were sent now (a block may wait for its partners)
             now, sent_s = time.time_ns(), run.logger.sensors_sent_until_s
-            run.latency_s.extend((now - p) * 1e-9 for t, p in run.pending_publish_ns if t <= sent_s)
+            new = [(now - p) * 1e-9 for t, p in run.pending_publish_ns if t <= sent_s]
+            if new:
+                run.latency_s.extend(new)
+                run.latency_max_s = max(max(new), run.latency_max_s or 0.0)
             run.pending_publish_ns[:] = [(t, p) for t, p in run.pending_publish_ns if t > sent_s]
         self._try_plate(run)
         s = run.summary
@@ -414,7 +417,9 @@ class Monitor:
             return
         # on the timeline at the last sample of the window
         run.rec.set_time(TIMELINE, duration=np.timedelta64(int(round(run.accel_t_end_s * 1e9)), "ns"))
-        rr.log(LIVE_SPECTRUM, rr.BarChart(sp.amplitude_v, abscissa=sp.frequencies_hz), recording=run.rec)
+        # float32 (the analysis' spectrum of 16-bit samples): 8 B per bin, not 16, in the viewer and the .rrd
+        rr.log(LIVE_SPECTRUM, rr.BarChart(sp.amplitude_v.astype(np.float32),
+                                          abscissa=sp.frequencies_hz.astype(np.float32)), recording=run.rec)
         rr.log(LIVE_DOMINANT_HZ, rr.Scalars(sp.dominant_hz), recording=run.rec)
         if sp.lco_amplitude_v is not None:
             rr.log(LIVE_LCO_AMPLITUDE, rr.Scalars(sp.lco_amplitude_v), recording=run.rec)

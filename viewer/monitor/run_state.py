@@ -28,6 +28,10 @@ SENSOR_RING = 8192
 """Default capacity of the Zenoh ring of the sensor blocks, messages (0.1 s blocks: 400 s of one channel)."""
 
 
+LATENCY_KEPT = 20_000
+"""Sensor blocks whose latency a run keeps (the latest; about 17 min of a rig's two 10 Hz channels): the
+median and 95th percentile are over them, the maximum over the whole run. A day's run keeps no more."""
+
 @dataclass
 class MonitorOptions:
     """How to monitor.
@@ -107,7 +111,8 @@ class MonitorRun:
     end_reason: str = ""
     node_gone_monotonic: float | None = None
     late_messages: int = 0
-    latency_s: list[float] = field(default_factory=list)
+    latency_s: deque = field(default_factory=lambda: deque(maxlen=LATENCY_KEPT))  # the latest blocks' latencies
+    latency_max_s: float | None = None  # over the whole run
     pending_publish_ns: list[tuple[float, int]] = field(default_factory=list)  # (block's last sample s, publish ns)
     accel: deque = field(default_factory=deque)
     accel_rate_hz: float | None = None
@@ -125,7 +130,8 @@ class MonitorRun:
         if not self.latency_s:
             return {"median_s": None, "p95_s": None, "max_s": None}
         a = np.asarray(self.latency_s)
-        return {"median_s": float(np.median(a)), "p95_s": float(np.percentile(a, 95)), "max_s": float(a.max())}
+        top = float(a.max()) if self.latency_max_s is None else max(self.latency_max_s, float(a.max()))
+        return {"median_s": float(np.median(a)), "p95_s": float(np.percentile(a, 95)), "max_s": top}
 
     def as_dict(self) -> dict[str, Any]:
         d = self.summary.as_dict()
