@@ -70,3 +70,27 @@ def test_monitor_command_line_has_a_default_memory_limit_and_checks_it(capsys):
     with pytest.raises(SystemExit):
         parser.parse_args(["monitor", "--spawn", "--memory-limit", "lots"])
     assert "expected a size" in capsys.readouterr().err
+
+
+def test_a_saved_live_file_is_compacted_without_losing_a_sample(tmp_path):
+    import rerun as rr
+
+    from viewer.monitor.live import compact_rrd
+
+    path = tmp_path / "live.rrd"
+    rec = rr.RecordingStream("vwt-test-compact")
+    rec.save(str(path))
+    t = np.arange(20_000) / 2000.0
+    v = np.round(np.sin(2 * np.pi * 25.0 * t) * 100.0) / 128.0  # digitised: few distinct values, as volts
+    for i in range(0, t.size, 20):  # as live: small chunks (the tunnel state's 10 Hz entities: one row each)
+        rr.send_columns("/sensors/x", indexes=[rr.TimeColumn("sim_time", duration=t[i:i + 20])],
+                        columns=rr.Scalars.columns(scalars=v[i:i + 20]), recording=rec)
+    rec.flush()
+    rec.disconnect()
+    out = compact_rrd(path)
+    assert out["status"] == "compacted" and out["bytes_after"] < 0.6 * out["bytes_before"], out
+    from test_replay_rrd import rrd_store, scalars
+
+    times_ns, values = scalars(rrd_store(path), "/sensors/x")
+    np.testing.assert_array_equal(values, v)
+    np.testing.assert_array_equal(times_ns, np.round(t * 1e9).astype(np.int64))

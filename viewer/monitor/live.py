@@ -59,6 +59,7 @@ from daq.wire.session import timestamp_ns
 __all__ = ["MonitorOptions", "MonitorRun", "Monitor", "live_spectrum", "LiveSpectrum", "warm_up"]
 
 _OTHER_RING = 4096    # state, events, RunInfo
+COMPACT_MAX_BYTES = 2_000_000_000  # a larger saved .rrd is left as written, to be optimised offline
 _STATUS_INTERVAL_S = 2.0
 _LAYOUT_WAIT_S = 3.0  # without a RunInfo, the layout is sent after this long of data (wall s)
 
@@ -91,6 +92,7 @@ class Monitor:
         self._side: deque = deque()  # (kind, key, payload bytes, publish ns): RunInfo replies, liveliness
         self._stop = threading.Event()
         self._last_flush = 0.0
+        self._compactions: list[threading.Thread] = []
         self._last_spectrum = 0.0
         self._last_status = 0.0
         self._follow_up: dict[str, Callable[..., None]] = {
@@ -438,6 +440,13 @@ class Monitor:
         self._recording_doc(run)
         run.rec.flush()
         run.rec.disconnect()
+        if run.path is not None and self.options.compact_saved:  # beside the loop: the next run is not held up
+            def compact(r: MonitorRun = run) -> None:
+                r.compacted = compact_rrd(r.path) if r.path is not None else None
+
+            t = threading.Thread(target=compact, name=f"compact {run.path.name}")
+            t.start()
+            self._compactions.append(t)
         self._closed.add((run.rig, run.run_id))
         if self.current.get(run.rig) is run:
             del self.current[run.rig]
@@ -453,7 +462,47 @@ class Monitor:
             except Exception:  # a session already closed
                 pass
         self._subs = []
+        for t in self._compactions:  # the saved files are complete when stop returns
+            t.join()
         return self.runs
+
+
+def compact_rrd(path: Path, timeout_s: float = 600.0) -> dict[str, Any]:
+    """Rewrite a finished live ``.rrd`` with its chunks compacted (``rerun rrd optimize``), in place.
+
+    Live, every send is a small Rerun chunk (a block of each channel every 0.1 s, for the latency), and each
+    chunk carries its schema: about 900 B of overhead, most of the live file (a 3-minute soak: 16,551
+    chunks, 38.9 MB; compacted 15.9 MB). The viewer compacts in memory; the file is compacted once the run
+    has ended. The original is kept if the ``rerun`` executable is missing or the optimisation fails.
+
+    Returns
+    -------
+    dict
+        ``{"bytes_before", "bytes_after", "status"}``.
+    """
+    import os
+    import shutil
+    import subprocess
+
+    before = path.stat().st_size if path.exists() else 0
+    if before > COMPACT_MAX_BYTES:
+        return {"bytes_before": before, "bytes_after": before,
+                "status": f"not compacted (over {COMPACT_MAX_BYTES / 1e9:g} GB: rerun rrd optimize it offline)"}
+    exe = shutil.which("rerun", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
+    if exe is None or before == 0:
+        return {"bytes_before": before, "bytes_after": before, "status": "not compacted (no rerun executable)"}
+    tmp = path.with_name(path.name + ".compacting")
+    try:
+        proc = subprocess.run([exe, "rrd", "optimize", str(path), "-o", str(tmp)], capture_output=True, text=True,
+                              timeout=timeout_s)
+        if proc.returncode != 0 or not tmp.exists() or tmp.stat().st_size == 0:
+            raise RuntimeError((proc.stderr.strip().splitlines() or ["no output"])[-1][:200])
+        after = tmp.stat().st_size
+        os.replace(tmp, path)
+    except (OSError, RuntimeError, subprocess.TimeoutExpired) as exc:
+        tmp.unlink(missing_ok=True)
+        return {"bytes_before": before, "bytes_after": before, "status": f"not compacted ({exc})"}
+    return {"bytes_before": before, "bytes_after": after, "status": "compacted"}
 
 
 def warm_up() -> None:

@@ -54,6 +54,8 @@ class MonitorOptions:
         Plate frames that reach the monitor later than this after their publication are skipped, s.
     cache_dir : path or None
         Structural-model cache.
+    compact_saved : bool
+        Compact each saved ``.rrd`` once its run has ended (:func:`viewer.monitor.live.compact_rrd`).
     ring_messages : int
         Capacity of the Zenoh ring buffer of the sensor blocks (all channels), messages; the truth's is a
         quarter of it. Beyond it, the oldest are overwritten (a gap in the monitor, never a wait in the node).
@@ -70,6 +72,7 @@ class MonitorOptions:
     spectrum_window_s: float = 4.0
     spectrum_interval_s: float = 0.25
     flush_interval_s: float = 0.02
+    compact_saved: bool = True
     max_frame_lag_s: float = 0.5
     cache_dir: str | Path | None = None
     ring_messages: int = SENSOR_RING
@@ -118,6 +121,7 @@ class MonitorRun:
     accel_rate_hz: float | None = None
     accel_t_end_s: float = 0.0
     spectra: int = 0
+    compacted: dict | None = None  # the saved file's compaction (bytes before, after, status)
     last_spectrum: LiveSpectrum | None = None
     blueprint_key: tuple = ()
     status_seen: tuple = (0, 0, 0)
@@ -138,7 +142,7 @@ class MonitorRun:
         d.update({"index": self.index, "file": str(self.path) if self.path else None, "joined_at_s": self.joined_at_s,
                   "ended": self.ended, "end_reason": self.end_reason, "mesh_frames_skipped": self.frames_skipped,
                   "mesh_frames_before_plate": self.frames_waiting, "late_messages": self.late_messages,
-                  "latency": self.latency_stats(), "spectra": self.spectra,
+                  "latency": self.latency_stats(), "spectra": self.spectra, "compacted": self.compacted,
                   "dominant_hz": self.last_spectrum.dominant_hz if self.last_spectrum else None,
                   "lco_amplitude_v": self.last_spectrum.lco_amplitude_v if self.last_spectrum else None})
         return d
