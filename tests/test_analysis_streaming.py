@@ -74,7 +74,7 @@ def test_streamed_peak_does_not_grow_with_the_recording(sweeps):
 
 def test_window_reader_serves_the_samples_the_whole_load_has(sweeps):
     from daq.recording.reader import load_recording
-    from daq.recording.windows import window_reader_for
+    from daq.recording.reader import window_reader_for
 
     _, long = sweeps
     whole = load_recording(long, include_truth=False)

@@ -118,7 +118,7 @@ def recording_from_run(run: Any, source: str = "", damage: Any = (), window_read
         Name for reports (file and run id).
     damage : iterable of daq.recording.mcapfile.Damage
         What the reader skipped: with the run's gaps, it gives the recording's ``damaged_s``.
-    window_reader : daq.recording.windows.SensorWindowReader, optional
+    window_reader : daq.recording.reader.SensorWindowReader, optional
         When given (the run was loaded without its samples), the channels are
         :class:`analysis.inputs.streamed.StreamedSignal` objects reading their windows from the file.
 
@@ -193,7 +193,7 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None, 
         rec = load_recording(path, include_truth=False, sensor_values=not stream)
         readers: dict[int, Any] = {}
         if stream:
-            from daq.recording.windows import window_reader_for
+            from daq.recording.reader import window_reader_for
 
             for r in rec.runs:
                 declared = next((ch.declared_block_samples for ch in r.sensors.values()), None)

@@ -3,7 +3,7 @@
 :class:`StreamedSignal` stands where a :class:`~analysis.inputs.recording.Signal` of the whole channel would:
 the per-dwell analysis only ever asks a channel for ``between(start_s, end_s)`` (a dwell with its
 integration margin, a wind-off stretch), and each such call reads that window from the file
-(:class:`daq.recording.windows.SensorWindowReader`), reduces to a plain :class:`Signal` of float64 values
+(:class:`daq.recording.reader.SensorWindowReader`), reduces to a plain :class:`Signal` of float64 values
 (the processing's precision; the file's float32 samples are exact in it) and is dropped after use; the last
 few windows are kept, since a dwell's window is asked for more than once. The peak memory is then a dwell's
 samples and a few decompressed chunks, independent of the recording's length.
@@ -26,7 +26,7 @@ class StreamedSignal:
 
     Parameters
     ----------
-    reader : daq.recording.windows.SensorWindowReader
+    reader : daq.recording.reader.SensorWindowReader
         Reads ``(t_s, values_v)`` of a channel over a window.
     channel : str
         Channel name in the recording (``accelerometer``, ``strain``).
