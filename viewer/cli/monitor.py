@@ -19,6 +19,9 @@ from viewer.cli.replay import _divisions, _positive, spawn_viewer
 
 __all__ = ["add_parser", "run_monitor", "DEFAULT_VIEWER_MEMORY_LIMIT"]
 
+SAVE_ONLY_FLUSH_S = 1.0
+"""Wall seconds between two sends when the monitor only writes --save (no viewer waiting): 0.02 otherwise."""
+
 DEFAULT_VIEWER_MEMORY_LIMIT = "1GiB"
 """The --spawn viewer's memory limit (past it the viewer drops the oldest data, so a day's monitor stays bounded)."""
 
@@ -84,7 +87,10 @@ def run_monitor(args: argparse.Namespace) -> int:
     options = MonitorOptions(rig=None if args.all_rigs else args.rig, calibration=calibration,
                              exaggeration=args.exaggeration, mesh_rate_hz=args.mesh_rate,
                              mesh_divisions=args.mesh_divisions, spectrum_window_s=args.spectrum_window,
-                             node_timeout_s=args.node_timeout)
+                             node_timeout_s=args.node_timeout,
+                             # only a file to write: no one waits for a sample, so send once a second (a Rerun
+                             # chunk per entity per send, each held by the file sink until the file is closed)
+                             flush_interval_s=SAVE_ONLY_FLUSH_S if not (args.spawn or args.connect) else MonitorOptions.flush_interval_s)
     config = zenoh_config(listen=args.zenoh_listen,
                           connect=args.zenoh_connect if (args.zenoh_connect or args.zenoh_listen or args.zenoh_config)
                           else [DEFAULT_ENDPOINT], config_file=args.zenoh_config, mode=args.zenoh_mode)

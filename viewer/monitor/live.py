@@ -369,12 +369,19 @@ class Monitor:
         # the colour scale is the largest deflection seen so far in the run (it only grows)
         run.w_scale_m = max(run.w_scale_m, max_deflection_m(run.plate, q))
         run.summary.mesh_w_max_m = run.w_scale_m
-        send_plate_frames(run.rec, run.plate, block.t_s[keep], q, self.options.exaggeration, run.w_scale_m)
+        # sent with the next flush, with the other frames since the last one: one Rerun chunk per flush, not per
+        # block (each chunk costs the file sink memory until the file is closed, and the file its schema)
+        run.pending_frames.append((block.t_s[keep], q))
         run.summary.mesh_frames += int(keep.sum())
 
     # ------------------------------------------------------------------------------------------ sending
     def _flush(self, run: MonitorRun, final: bool = False) -> None:
         run.logger.flush(final)
+        if run.pending_frames and run.plate is not None:
+            t = np.concatenate([f[0] for f in run.pending_frames])
+            q = np.concatenate([f[1] for f in run.pending_frames])
+            run.pending_frames.clear()
+            send_plate_frames(run.rec, run.plate, t, q, self.options.exaggeration, run.w_scale_m)
         if run.pending_publish_ns:  # the blocks whose samples were sent now (a block may wait for its partners)
             now, sent_s = time.time_ns(), run.logger.sensors_sent_until_s
             new = [(now - p) * 1e-9 for t, p in run.pending_publish_ns if t <= sent_s]

@@ -116,6 +116,7 @@ class MonitorRun:
     late_messages: int = 0
     latency_s: deque = field(default_factory=lambda: deque(maxlen=LATENCY_KEPT))  # the latest blocks' latencies
     latency_max_s: float | None = None  # over the whole run
+    pending_frames: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # plate frames to send
     pending_publish_ns: list[tuple[float, int]] = field(default_factory=list)  # (block's last sample s, publish ns)
     accel: deque = field(default_factory=deque)
     accel_rate_hz: float | None = None
