@@ -303,3 +303,18 @@ def test_bounded_reader_on_any_bytes_parses_or_raises_its_one_line_error(raw):
         strict_json.loads_bounded(raw, "x")
     except strict_json.JsonInputError as exc:
         assert "\n" not in str(exc)
+
+
+def test_fleet_arguments_and_fleet_document_are_bounded(tmp_path, capsys):
+    from tunnel_sim.cli import main
+
+    code, err = _run_main(main, ["fleet", "--seeds", "1:2", "--speeds", "38:50:1e-12", "--out", str(tmp_path / "f")],
+                          capsys)
+    assert code == 2 and len(err) == 1 and "more than the 1000 allowed" in err[0], err
+    from analysis.fleet.document import load_fleet
+    from analysis.inputs.recording import AnalysisInputError
+
+    deep = tmp_path / "fleet.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000, encoding="utf-8")
+    with pytest.raises(AnalysisInputError, match="nested 100000 deep"):
+        load_fleet(deep)

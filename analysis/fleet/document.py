@@ -8,13 +8,13 @@ work on.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from analysis.inputs.recording import AnalysisInputError
+from daq.wire import strict_json
 
 __all__ = ["FleetData", "ResultRow", "Prediction", "load_fleet", "fleet_from_document", "MAX_FLEET_BYTES"]
 
@@ -152,11 +152,8 @@ def load_fleet(path: str | Path) -> FleetData:
     except UnicodeDecodeError:
         raise AnalysisInputError(f"{source}: not UTF-8 text") from None
 
-    def constant(name: str) -> Any:
-        raise ValueError(f"non-strict JSON constant {name}")
-
-    try:
-        doc = json.loads(text, parse_constant=constant)
-    except (ValueError, RecursionError) as exc:
-        raise AnalysisInputError(f"{source}: not strict JSON ({str(exc)[:120]})") from None
+    try:  # bounded in size and nesting, no NaN/Infinity, no key twice (daq.wire.strict_json)
+        doc = strict_json.loads_bounded(text, str(source), MAX_FLEET_BYTES)
+    except strict_json.JsonInputError as exc:
+        raise AnalysisInputError(f"{exc} (not strict JSON)") from None
     return fleet_from_document(doc, source)

@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from tunnel_sim.commands._aeroelastic import parse_list
+from tunnel_sim.commands._common import SIMULATED_LIMIT_S, WALL_LIMIT_S, alphas_type, duration_type, speeds_type
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,9 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "130 interrupted (every member stopped).",
     )
     p.add_argument("--seeds", required=True, metavar="A:B", help="seeds FIRST:LAST (inclusive) or a,b,c")
-    p.add_argument("--alphas", default=None, help="angles of attack, deg (as tunnel-sim campaign)")
-    p.add_argument("--speeds", default=None, help="speeds start:stop:step or a,b,c, m/s (as tunnel-sim campaign)")
-    p.add_argument("--dwell", type=float, default=None, help="simulated seconds at each speed")
+    p.add_argument("--alphas", type=alphas_type(), default=None, help="angles of attack, deg (as tunnel-sim campaign)")
+    p.add_argument("--speeds", type=speeds_type(), default=None, help="speeds start:stop:step or a,b,c, m/s (as tunnel-sim campaign)")
+    p.add_argument("--dwell", type=duration_type("--dwell", SIMULATED_LIMIT_S), default=None, help="simulated seconds at each speed")
     p.add_argument("--paper", action="store_true", help="each member flies the paper's full campaign")
     p.add_argument("--model", choices=("full", "rom"), default="full", help="aerodynamics (default full)")
     p.add_argument("--config", default=None, metavar="FILE", help="base configuration TOML of every member")
@@ -42,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                             "system its workers see)")
     p.add_argument("--endpoint", choices=("unix", "tcp"), default="unix",
                    help="each member's Zenoh endpoint: a Unix socket (default) or a free loopback TCP port")
-    p.add_argument("--member-timeout", type=float, default=3600.0, metavar="S",
+    p.add_argument("--member-timeout", type=duration_type("--member-timeout", WALL_LIMIT_S), default=3600.0, metavar="S",
                    help="wall-clock limit of one member, s (default 3600)")
     p.add_argument("--no-theory", action="store_true", help="members skip the theory comparison")
     p.add_argument("--no-replay", action="store_true", help="members skip the Rerun .rrd")
@@ -80,9 +80,9 @@ def run(args: argparse.Namespace) -> int:
     base_plan = PAPER_PLAN if args.paper else QUICK_PLAN
     changes = {}
     if args.alphas:
-        changes["alphas_deg"] = tuple(parse_list(args.alphas, "--alphas"))
+        changes["alphas_deg"] = tuple(args.alphas)
     if args.speeds:
-        changes["speeds_mps"] = tuple(parse_list(args.speeds, "--speeds"))
+        changes["speeds_mps"] = tuple(args.speeds)
     if args.dwell is not None:
         changes["dwell_s"] = args.dwell
     try:

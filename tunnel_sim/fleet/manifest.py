@@ -51,7 +51,7 @@ def verify_manifest(folder: Path, identity: dict[str, Any]) -> str | None:
     """None if ``folder`` is a completed member of this ``identity``, untouched; else why not (one line)."""
     path = folder / MANIFEST
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = strict_json.load_file(path, "member manifest")
     except FileNotFoundError:
         return "no manifest (never completed)"
     except (OSError, ValueError) as exc:

@@ -22,7 +22,6 @@ a failure instead of running again, whatever the scheduler's ``allowed-failures`
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -90,7 +89,7 @@ def _count_attempt(fleet_dir: Path, name: str, token: str) -> int:
     folder.mkdir(exist_ok=True)
     path = folder / f"{name}.json"
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = strict_json.load_file(path, "attempt count")
         n = int(doc["count"]) + 1 if doc.get("token") == token else 1
     except (OSError, ValueError, KeyError, TypeError):
         n = 1

@@ -8,10 +8,11 @@ taken from the summary row or from the onset document's angle when either holds 
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
+
+from daq.wire import strict_json
 
 __all__ = ["member_results", "first_failure"]
 
@@ -44,7 +45,7 @@ def _predictions(*sources: Any) -> list[dict[str, Any]] | None:
 
 def _read(path: Path) -> Any:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return strict_json.load_file(path, "member result")
     except (OSError, ValueError):
         return None
 

@@ -116,7 +116,7 @@ def check_out_dir(out: Path, identity: dict[str, Any], resume: bool) -> dict[str
             raise FleetError(f"--out {str(out)!r} is not empty and holds no fleet; choose a new or empty folder")
         return None
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = strict_json.load_file(path, "fleet document")
         if not isinstance(doc, dict) or doc.get("format") != FLEET_FORMAT or not isinstance(doc.get("members"), list):
             raise ValueError(f"not a {FLEET_FORMAT} document")
     except (OSError, ValueError) as exc:
@@ -458,7 +458,7 @@ def _wait_any(futures: list, timeout_s: float) -> None:
 def _started(fleet_dir: Path, name: str, token: str) -> bool:
     """The member has been started in this fleet run (its attempt is counted under this run's token)."""
     try:
-        return json.loads((fleet_dir / ".attempts" / f"{name}.json").read_text(encoding="utf-8")).get("token") == token
+        return strict_json.load_file(fleet_dir / ".attempts" / f"{name}.json", "attempt count").get("token") == token
     except (OSError, ValueError, AttributeError):
         return False
 

@@ -26,6 +26,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
+from daq.wire import strict_json
+
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.postprocess import _run_step, _theory_lco_model, _write_summary, compute_theory, summary_rows
 from tunnel_sim.campaign.processes import python_module_command, run_checked
@@ -122,7 +124,6 @@ def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | 
 def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: list[Path], fleet: Any,
                    log: Callable[[str], None]) -> None:
     """Theory, calibrate, report over every recording, summary.json: the steps of one campaign."""
-    import json
 
     from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
@@ -173,7 +174,7 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
             result.timings_s["replay"] = time.perf_counter() - t_replay
     flutter_json = None
     try:
-        flutter_json = json.loads(onset.read_text(encoding="utf-8"))
+        flutter_json = strict_json.load_file(onset, "flutter onset document")
         result.steps.append(StepOutcome("flutter:default", "ok", report.seconds, "", str(report_log)))
     except (OSError, ValueError):
         result.steps.append(StepOutcome("flutter:default", "failed" if report.status != "skipped" else "skipped",
