@@ -318,3 +318,12 @@ def test_fleet_arguments_and_fleet_document_are_bounded(tmp_path, capsys):
     deep.write_text("[" * 100_000 + "]" * 100_000, encoding="utf-8")
     with pytest.raises(AnalysisInputError, match="nested 100000 deep"):
         load_fleet(deep)
+
+
+@pytest.mark.parametrize("argv", [["console", "--duration", "inf"], ["cmd", "start", "--timeout", "nan"],
+                                  ["run", "--wait-subscriber=-1"]])
+def test_wall_clock_arguments_of_the_rig_commands_are_bounded(argv, capsys):
+    from tunnel_sim.cli import main
+
+    code, err = _run_main(main, argv, capsys)
+    assert code == 2 and len(err) == 1 and ("not a finite number" in err[0] or "outside the allowed range" in err[0])

@@ -20,6 +20,7 @@ import argparse
 import sys
 
 from daq.wire import strict_json
+from tunnel_sim.commands._common import WALL_LIMIT_S, duration_type
 from daq.wire.session import DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args, open_session
 
 
@@ -30,7 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("action", nargs="?", help="action, e.g. status, set_speed, start (see --list)")
     p.add_argument("params", nargs="*", metavar="NAME=VALUE", help="parameters, e.g. speed_mps=30")
     p.add_argument("--rig", default="default", help="rig name (default: default)")
-    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="reply timeout, s (default 10)")
+    p.add_argument("--timeout", type=duration_type("--timeout", WALL_LIMIT_S), default=10.0, metavar="S", help="reply timeout, s (default 10)")
     p.add_argument("--raw", default=None, metavar="JSON", help="send this payload verbatim instead (testing the node)")
     p.add_argument("--list", action="store_true", help="list the actions and their parameters")
     p.add_argument("--json", action="store_true", help="print the whole JSON reply instead of one line")

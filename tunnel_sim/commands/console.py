@@ -17,6 +17,7 @@ import sys
 import threading
 
 from daq.wire.session import DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args, open_session
+from tunnel_sim.commands._common import WALL_LIMIT_S, duration_type
 
 DEFAULT_PORT = 8470
 
@@ -36,8 +37,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tls-key", metavar="PEM", default=None, help="TLS private key (required off loopback)")
     p.add_argument("--login", metavar="FILE", default=None, help="user:password lines for HTTP basic "
                    "authentication (required off loopback)")
-    p.add_argument("--timeout", type=float, default=5.0, metavar="S", help="command reply timeout, s (default 5)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S wall seconds")
+    p.add_argument("--timeout", type=duration_type("--timeout", WALL_LIMIT_S), default=5.0, metavar="S", help="command reply timeout, s (default 5)")
+    p.add_argument("--duration", type=duration_type("--duration", WALL_LIMIT_S), default=None, metavar="S", help="stop after S wall seconds")
     add_session_arguments(p, default_connect=[DEFAULT_ENDPOINT])
     p.set_defaults(func=run)
 
