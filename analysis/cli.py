@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from analysis.inputs.recording import AnalysisInputError, Recording
-from daq.wire import strict_json
+from daq.wire import arguments, strict_json
 
 __all__ = ["build_parser", "main", "EXIT_STATUS"]
 
@@ -69,33 +69,30 @@ def _print_json(obj: Any) -> None:
     sys.stdout.write("\n")
 
 
-def _load(files: Sequence[str], rig: str | None = None) -> list[Recording]:
+def _load(files: Sequence[str], rig: str | None = None, stream: bool = False) -> list[Recording]:
+    """The recordings; ``stream``: their channels read dwell by dwell from the files (lco, flutter, report)."""
     from analysis.inputs.daq_input import load_recordings
 
     out: list[Recording] = []
     for f in files:
         if not Path(f).exists():
             raise AnalysisInputError(f"{f}: no such file")
-        out += load_recordings(f, rig, warn=_warn)
+        out += load_recordings(f, rig, warn=_warn, stream=stream)
     return out
 
 
-def _skipped_json(source: str, dwell: Any, spans: list[tuple[float, float]]) -> dict[str, Any]:
+def _skipped_json(source: str, dwell: Any, spans: list[tuple[float, float]], reason: str = "data lost"
+                  ) -> dict[str, Any]:
     return {"source": source, "speed_mps": dwell.speed_set_mps, "alpha_deg": dwell.alpha_deg,
-            "start_s": dwell.start_s, "end_s": dwell.end_s, "status": "skipped: data lost",
+            "start_s": dwell.start_s, "end_s": dwell.end_s, "status": f"skipped: {reason}", "reason": reason,
             "lost_spans_s": [[a, b] for a, b in spans]}
 
 
 def _settings(args: argparse.Namespace):
     from analysis.report.pipeline import AnalysisSettings
 
-    try:
-        band = tuple(float(x) for x in args.critical_band.split(","))
-    except ValueError:
-        band = ()
-    if len(band) != 2 or not 0.0 < band[0] < band[1]:
-        raise AnalysisInputError(f"--critical-band must be 'LO,HI' in Hz with 0 < LO < HI, got {args.critical_band!r}")
-    return AnalysisSettings(highpass_hz=args.highpass_hz, settle_s=args.settle_s, critical_band_hz=band)
+    return AnalysisSettings(highpass_hz=args.highpass_hz, settle_s=args.settle_s,
+                            critical_band_hz=tuple(args.critical_band))
 
 
 def _analyse(args: argparse.Namespace, identify: bool = False):
@@ -105,7 +102,7 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
     cal = load_calibration(args.calibration)
     from analysis.inputs.daq_input import DamagedRecordingError
 
-    recordings = _load(args.files, args.rig)
+    recordings = _load(args.files, args.rig, stream=True)
     results = []
     swept = []
     skipped: list[dict[str, Any]] = []
@@ -114,11 +111,12 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
         if rec.tunnel is None or rec.accelerometer_v is None:
             continue
 
-        def on_skipped(dwell: Any, spans: list[tuple[float, float]], source: str = rec.source) -> None:
-            skipped.append(_skipped_json(source, dwell, spans))
+        def on_skipped(dwell: Any, spans: list[tuple[float, float]], reason: str = "data lost",
+                       source: str = rec.source) -> None:
+            skipped.append(_skipped_json(source, dwell, spans, reason))
+            where = (" at t = " + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in spans) + " s") if spans else ""
             _warn(f"warning: {source}: dwell at {dwell.speed_set_mps:g} m/s, alpha {dwell.alpha_deg:g} deg "
-                  f"(t = {dwell.start_s:.2f} .. {dwell.end_s:.2f} s) not analysed: data lost at t = "
-                  + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in spans) + " s")
+                  f"(t = {dwell.start_s:.2f} .. {dwell.end_s:.2f} s) not analysed: {reason}{where}")
 
         try:
             results += analyse_dwells(rec, cal, args.thickness_m, _settings(args), on_skipped=on_skipped)
@@ -133,7 +131,7 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
             if rec.damaged_s:
                 raise DamagedRecordingError(f"{rec.source}: {exc} (the recording is damaged)") from None
             raise
-    if not results and skipped:
+    if not results and any(s["lost_spans_s"] for s in skipped):
         raise DamagedRecordingError(f"every dwell of {', '.join(args.files)} touches lost data "
                                     f"({len(skipped)} skipped): recover the file (daq recover) or record again")
     if not results:
@@ -213,8 +211,9 @@ def cmd_lco(args: argparse.Namespace) -> int:
                      f" {f(c['theory_amplitude_tip_over_h'])}")
         print(line + ("  CLIPPED" if r.accelerometer_clipped_fraction > 0 else ""))
     for sk in args.skipped_dwells:
-        print(f"{sk['alpha_deg']:6.2f} {sk['speed_mps']:7.2f}    -  skipped: data lost at t = "
-              + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in sk["lost_spans_s"]) + " s")
+        where = (" at t = " + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in sk["lost_spans_s"]) + " s"
+                 if sk["lost_spans_s"] else "")
+        print(f"{sk['alpha_deg']:6.2f} {sk['speed_mps']:7.2f}    -  {sk['status']}{where}")
     return 0
 
 
@@ -267,7 +266,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     if onset_path is not None:  # before the figures: the onset stands even if a figure fails
         _write_atomically(onset_path, strict_json.dumps(_onset_document(angles), indent=1))
         print(f"flutter onset written to {onset_path}")
-    path = write_report(args.out, results, angles, swept, cal, theory, highpass_hz=args.highpass_hz)
+    path = write_report(args.out, results, angles, swept, cal, theory, highpass_hz=args.highpass_hz,
+                        skipped_dwells=args.skipped_dwells)
+    for sk in args.skipped_dwells:
+        print(f"dwell at {sk['speed_mps']:g} m/s, alpha {sk['alpha_deg']:g} deg not analysed: {sk['reason']}")
     print(f"report written to {path}")
     return 0
 
@@ -348,19 +350,23 @@ def _rig_option(p: argparse.ArgumentParser) -> None:
 def _common(p: argparse.ArgumentParser) -> None:
     _rig_option(p)
     p.add_argument("--calibration", required=True, metavar="CAL.json", help="calibration file from 'analysis calibrate'")
-    p.add_argument("--thickness-m", type=float, default=None, dest="thickness_m",
+    p.add_argument("--thickness-m", type=arguments.number_type("--thickness-m", 0.0, 0.1, lo_open=True, hi_open=True,
+                                                               unit="m"), default=None, dest="thickness_m",
                    help="plate thickness h, m (default: the recording's run description, else the calibration file)")
-    p.add_argument("--highpass-hz", type=float, default=3.0, dest="highpass_hz",
+    p.add_argument("--highpass-hz", type=arguments.number_type("--highpass-hz", 0.0, 1000.0, lo_open=True, unit="Hz"),
+                   default=3.0, dest="highpass_hz",
                    help="integration high-pass corner, Hz, below the first mode (default 3)")
-    p.add_argument("--settle-s", type=float, default=5.0, dest="settle_s",
+    p.add_argument("--settle-s", type=arguments.number_type("--settle-s", 0.0, 3600.0, unit="s"), default=5.0,
+                   dest="settle_s",
                    help="time discarded after the fan reaches each set point, s (default 5)")
-    p.add_argument("--critical-band", default="15,40", dest="critical_band", metavar="LO,HI",
+    p.add_argument("--critical-band", type=arguments.interval_type("--critical-band", 0.0, 1000.0, lo_open=True, unit="Hz"),
+                   default="15,40", dest="critical_band", metavar="LO,HI",
                    help="band searched for the critical mode below flutter, Hz (default 15,40)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``analysis``."""
-    parser = argparse.ArgumentParser(
+    parser = arguments.OneLineErrorParser(
         prog="analysis",
         description="Offline analysis of virtual-tunnel recordings (MCAP): calibration, LCO amplitude and frequency, "
         "flutter onset, the paper's figures.",
@@ -372,7 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="accelerometer sensitivity and strain factor from a calibration recording")
     p.add_argument("file", metavar="FILE", help="MCAP recording holding the piston and static-load runs")
     p.add_argument("--out", required=True, metavar="CAL.json", help="calibration file to write")
-    p.add_argument("--settle-s", type=float, default=3.0, dest="settle_s", help="discarded after each fixture starts, s")
+    p.add_argument("--settle-s", type=arguments.number_type("--settle-s", 0.0, 3600.0, unit="s"), default=3.0,
+                   dest="settle_s", help="discarded after each fixture starts, s")
     _rig_option(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_calibrate)

@@ -21,6 +21,11 @@ deeply nested JSON), and a block that goes back in time, is skipped with a :clas
 instead of refusing the file. The recorder's ``vwt/<rig>/foreign`` and ``vwt/<rig>/rejected`` channels are
 not data keys of the schema and are ignored like any channel this reader does not know.
 
+A sensor block whose length is not the run's declared block size (the RunInfo configuration's
+``instruments.daq.block_samples``, else the most common length of the run's blocks) is kept out of
+``t_s``/``values_v`` and listed in the channel's ``malformed_*`` arrays: it was received (no gap), but its
+samples cannot be trusted to be where its ``t0_s`` and period put them.
+
 Per-sample times are rebuilt from each block's ``t0_s`` and ``sample_period_s``:
 ``t = t0_s + k * sample_period_s``, k = 0..n-1 within the block.
 
@@ -31,20 +36,23 @@ summary (its CRC): a damaged chunk or stretch is skipped and listed in ``McapRec
 
 from __future__ import annotations
 
-import json
+import mmap
 import warnings
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
 from daq import wire
+from daq.wire import strict_json
 from daq.recording.mcapfile import Damage, McapFileError, check_mcap_file
 from daq.recording.schema_compat import check_supported, schema_support
 from daq.recording.segments import existing_segments
-from daq.recording.sequence import gaps_in
+from daq.recording.sequence import declared_block_samples, gaps_in, malformed_blocks
 from daq.recording.validation import invalid_reason, nonfinite_reason
-from daq.recording.message_stream import ALL_KINDS, iter_messages, iter_raw_messages, open_recording_file
+from daq.recording.message_stream import (ALL_KINDS, iter_chunk_messages, iter_messages, iter_raw_messages,
+                                          open_recording_file)
 from daq.recording.types import (_STATE_FIELDS, EventRecord, McapRecording, Run, SensorChannel, StateChannel,
                                  TruthChannel)
 
@@ -62,6 +70,8 @@ __all__ = [
     "open_recording_file",
     "ALL_KINDS",
     "Damage",
+    "SensorWindowReader",
+    "window_reader_for",
 ]
 
 
@@ -152,7 +162,8 @@ def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) ->
 
 
 class _SensorAcc:
-    def __init__(self) -> None:
+    def __init__(self, keep_values: bool = True) -> None:
+        self.keep_values = keep_values
         self.values: list[np.ndarray] = []
         self.t0: list[float] = []
         self.dt: list[float] = []
@@ -164,27 +175,41 @@ class _SensorAcc:
         why = nonfinite_reason("values", values)
         if why is not None:
             raise McapFileError(why)
-        self.values.append(values)
+        # without the values, an empty array of the block's length (no memory) stands for it
+        self.values.append(values if self.keep_values else np.broadcast_to(np.float32(0.0), values.shape))
         self.t0.append(m.t0_s)
         self.dt.append(m.sample_period_s)
         self.seq.append(m.sequence)
         self.last = m
 
-    def build(self, name: str, topic: str, run_id: str) -> SensorChannel:
+    def lengths(self) -> np.ndarray:
+        """Sample count of every block received, shape (n_blocks,)."""
+        return np.array([v.size for v in self.values], dtype=np.int64)
+
+    def build(self, name: str, topic: str, run_id: str, declared: int | None = None) -> SensorChannel:
         idx = _order(self.seq)
         idx = idx[_forward_only(np.asarray(self.t0)[idx], True, topic)]
-        values = [self.values[i] for i in idx]
-        counts = np.array([v.size for v in values], dtype=np.int64)
+        all_seq = np.asarray(self.seq, dtype=np.int64)[idx]
+        all_t0 = np.asarray(self.t0)[idx]
+        bad = malformed_blocks([self.values[i].size for i in idx], declared)
+        gaps = gaps_in(topic, run_id, all_seq, all_t0)  # a malformed block was received: not a gap
+        bad_idx, idx = idx[bad], idx[~bad]
+        values = [self.values[i] for i in idx] if self.keep_values else []
+        counts = np.array([self.values[i].size for i in idx], dtype=np.int64)
         t0 = np.asarray(self.t0)[idx]
-        dt = np.asarray(self.dt)[idx]
+        dt = np.asarray(self.dt)[idx] if idx.size else np.asarray(self.dt)[bad_idx][:1]
         seq = np.asarray(self.seq, dtype=np.int64)[idx]
         m = self.last
         return SensorChannel(
-            name=name, t_s=_sample_times(t0, dt, counts),
+            name=name, t_s=_sample_times(t0, dt[: t0.size], counts) if t0.size and self.keep_values else np.zeros(0),
             values_v=np.concatenate(values) if values else np.zeros(0, np.float32),
             sample_period_s=float(dt[0]), unit=m.unit, range_min_v=m.range_min_v, range_max_v=m.range_max_v,
             resolution_v=m.resolution_v, bits=int(m.bits), sequence=seq, block_t0_s=t0, block_samples=counts,
-            sample_periods_s=dt, gaps=gaps_in(topic, run_id, seq, t0))
+            sample_periods_s=dt[: t0.size], gaps=gaps,
+            malformed_sequence=np.asarray(self.seq, dtype=np.int64)[bad_idx],
+            malformed_t0_s=np.asarray(self.t0, dtype=np.float64)[bad_idx],
+            malformed_samples=np.array([self.values[i].size for i in bad_idx], dtype=np.int64),
+            declared_block_samples=declared)
 
 
 class _TruthAcc:
@@ -258,8 +283,8 @@ def _payload(text: str) -> dict[str, Any]:
     if not text:
         return {}
     try:
-        obj = json.loads(text)
-    except json.JSONDecodeError:
+        obj = strict_json.loads_bounded(text, "event payload")
+    except strict_json.JsonInputError:
         return {"_unparsed": text}
     return obj if isinstance(obj, dict) else {"_value": obj}
 
@@ -279,8 +304,9 @@ def _unique_in_sequence_order(events: list) -> list:
 class _RunAccumulator:
     """Collects the decoded messages of a recording per (rig, run_id, instance) and builds the runs."""
 
-    def __init__(self, include_truth: bool) -> None:
+    def __init__(self, include_truth: bool, sensor_values: bool = True) -> None:
         self.include_truth = include_truth
+        self.sensor_values = sensor_values
         self.runs: dict[tuple[str, str, int], Run] = {}
         self.sensors: dict[tuple[str, str, int, str], _SensorAcc] = {}
         self.truths: dict[tuple[str, str, int], _TruthAcc] = {}
@@ -302,7 +328,7 @@ class _RunAccumulator:
             key = (*rk, parsed.name or "")
             acc = self.sensors.get(key)
             if acc is None:
-                acc = self.sensors[key] = _SensorAcc()
+                acc = self.sensors[key] = _SensorAcc(self.sensor_values)
             acc.add(m)
         elif kind == "truth":
             tacc = self.truths.get(rk)
@@ -320,9 +346,18 @@ class _RunAccumulator:
         elif kind == "run" and r.info is None:
             r.info = m
 
+    def declared_block_samples(self, rk: tuple[str, str, int]) -> int | None:
+        """The run's declared sensor block size (its RunInfo's configuration, else its most common block)."""
+        info = self.runs[rk].info
+        lengths = [acc.lengths() for key, acc in self.sensors.items() if key[:3] == rk]
+        return declared_block_samples(getattr(info, "config_toml", None),
+                                      np.concatenate(lengths) if lengths else np.zeros(0, np.int64))
+
     def build(self) -> list[Run]:
+        declared = {rk: self.declared_block_samples(rk) for rk in self.runs}
         for (rig, run_id, inst, name), acc in self.sensors.items():
-            self.runs[(rig, run_id, inst)].sensors[name] = acc.build(name, wire.sensor_key(rig, name), run_id)
+            self.runs[(rig, run_id, inst)].sensors[name] = acc.build(name, wire.sensor_key(rig, name), run_id,
+                                                                     declared[(rig, run_id, inst)])
         for (rig, run_id, inst), tacc in self.truths.items():
             self.runs[(rig, run_id, inst)].truth = tacc.build(wire.truth_key(rig), run_id)
         for (rig, run_id, inst), sacc in self.states.items():
@@ -365,7 +400,7 @@ def _load_file(p: Path, acc: _RunAccumulator, metadata: list[tuple[str, dict[str
 
 
 def load_recording(path: str | Path | Iterable[str | Path], segments: bool = True,
-                   include_truth: bool = True) -> McapRecording:
+                   include_truth: bool = True, sensor_values: bool = True) -> McapRecording:
     """Load a recording into numpy arrays.
 
     Parameters
@@ -376,6 +411,11 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         With a single path, also read its numbered segments (``<stem>.001<suffix>``, ...).
     include_truth : bool
         Decode the truth channel (skip it to load faster when only the instruments matter).
+    sensor_values : bool
+        Keep the sensor samples. False keeps only each channel's block accounting (sequence, ``block_t0_s``,
+        ``block_samples``, periods, gaps, malformed blocks; ``t_s`` and ``values_v`` empty): memory that
+        does not grow with the samples, for a reader that then reads windows of samples on demand
+        (:class:`SensorWindowReader`).
 
     Returns
     -------
@@ -392,9 +432,147 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         (a McapFileError) The file was written with a newer wire schema than this reader's.
     """
     paths = _recording_paths(path, segments)
-    acc = _RunAccumulator(include_truth)
+    acc = _RunAccumulator(include_truth, sensor_values)
     metadata: list[tuple[str, dict[str, str]]] = []
     damage: list[Damage] = []
     for p in paths:
         _load_file(p, acc, metadata, damage)
     return McapRecording(paths=paths, runs=acc.build(), metadata=metadata, damage=damage)
+
+
+# ---------------------------------------------------------------------------------------- windows by time
+# Random access by time to a recording's sensor samples: read a window, not the whole channel.
+#
+# An hour of two 2 kHz channels is 14 million samples; an analysis that reduces one dwell at a time needs
+# one dwell of them at a time. :class:`SensorWindowReader` serves ``read(start_s, end_s)`` from the chunk
+# index of one MCAP file: only the chunks whose message time span overlaps the window (with a margin for the
+# blocks that started before it) are decompressed, CRC-checked (:func:`daq.recording.message_stream.iter_chunk_messages`)
+# and decoded, and the last few chunks' sensor blocks are kept (consecutive windows share chunks). The blocks
+# are filtered as :func:`daq.recording.reader.load_recording` filters them: the run's, in sequence order,
+# duplicates dropped, not going back in time, of the run's declared length (a malformed block is left out),
+# finite. Memory: a window's samples plus ``cache_chunks`` chunks, whatever the recording's length.
+#
+# Use :func:`window_reader_for` to get one, or None when the file cannot be read this way (no intact chunk
+# index: the summary was damaged and the file scanned; more than one file; a run restarted within the file),
+# in which case the caller loads the channel whole.
+
+
+_MARGIN_NS = 2_000_000_000
+"""Chunks up to 2 s before a window are read too: a block is logged at its first sample's time, and the
+recorder may write a channel's block slightly after another channel's later one."""
+
+
+class SensorWindowReader:
+    """Windows of the sensor samples of one run in one MCAP file (see the comment above: random access by time).
+
+    Parameters
+    ----------
+    path : path
+        The MCAP file (one file; its layout must have an intact chunk index).
+    layout : McapLayout
+        Its layout (:func:`daq.recording.message_stream.open_recording_file`).
+    rig, run_id : str
+        The run whose blocks are read.
+    declared_block_samples : int or None
+        The run's block size: blocks of another length are left out (None: none is).
+    cache_chunks : int
+        Chunks whose decoded sensor blocks are kept between reads.
+    """
+
+    def __init__(self, path: str | Path, layout: Any, rig: str, run_id: str,
+                 declared_block_samples: int | None = None, cache_chunks: int = 3) -> None:
+        self.path = Path(path)
+        self._layout = layout
+        self.rig, self.run_id = rig, run_id
+        self.declared = declared_block_samples
+        self._cache: OrderedDict[int, dict[str, list[tuple[int, float, float, np.ndarray]]]] = OrderedDict()
+        self._cache_chunks = max(1, int(cache_chunks))
+        self.chunks_decoded = 0
+
+    def _chunk_blocks(self, buf: Any, ref: Any) -> dict[str, list[tuple[int, float, float, np.ndarray]]]:
+        """The run's sensor blocks of one chunk per channel name: (sequence, t0_s, period_s, values float32)."""
+        hit = self._cache.get(ref.offset)
+        if hit is not None:
+            self._cache.move_to_end(ref.offset)
+            return hit
+        out: dict[str, list[tuple[int, float, float, np.ndarray]]] = {}
+        prefix = f"vwt/{self.rig}/sensor/"
+        damage: list[Damage] = []  # already reported by the full pass over the file
+        for topic, data, _log_ns, _pub_ns, _seq in iter_chunk_messages(buf, self._layout, [ref], damage):
+            if not topic.startswith(prefix):
+                continue
+            try:
+                m = wire.SensorBlock.FromString(data)
+            except Exception:  # noqa: BLE001 - reported by the full pass; a window leaves it out
+                continue
+            if m.run_id != self.run_id or invalid_reason("sensor", m, arrays=False) is not None:
+                continue
+            values = np.array(m.values, dtype=np.float32)
+            if not np.all(np.isfinite(values)) or not (np.isfinite(m.t0_s) and m.sample_period_s > 0):
+                continue
+            out.setdefault(topic[len(prefix):], []).append((int(m.sequence), float(m.t0_s),
+                                                            float(m.sample_period_s), values))
+        self.chunks_decoded += 1
+        self._cache[ref.offset] = out
+        while len(self._cache) > self._cache_chunks:
+            self._cache.popitem(last=False)
+        return out
+
+    def read(self, channel: str, start_s: float, end_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The samples of ``channel`` with ``start_s <= t < end_s``.
+
+        Returns
+        -------
+        t_s : ndarray, shape (n,), float64
+            Sample times, s (``t0_s + k * sample_period_s`` of each block, as the full reader computes them).
+        values_v : ndarray, shape (n,), float32
+            The samples as digitised.
+        """
+        lo = int(np.floor(start_s * 1e9)) - _MARGIN_NS
+        hi = int(np.ceil(end_s * 1e9)) + _MARGIN_NS
+        refs = [r for r in self._layout.chunks if r.end_ns >= lo and r.start_ns <= hi]
+        blocks: list[tuple[int, float, float, np.ndarray]] = []
+        with open(self.path, "rb") as f:
+            buf = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+            try:
+                for ref in refs:
+                    blocks += self._chunk_blocks(buf, ref).get(channel, [])
+            finally:
+                buf.close()
+        if not blocks:
+            return np.zeros(0), np.zeros(0, np.float32)
+        blocks.sort(key=lambda b: b[0])
+        kept, seen, latest = [], set(), -np.inf
+        for b in blocks:
+            if b[0] in seen or b[1] <= latest:  # a duplicate, or going back in time (the reader drops it too)
+                continue
+            seen.add(b[0])
+            latest = b[1]
+            if self.declared is not None and b[3].size != self.declared:
+                continue
+            if b[1] + b[3].size * b[2] <= start_s or b[1] >= end_s:
+                continue
+            kept.append(b)
+        if not kept:
+            return np.zeros(0), np.zeros(0, np.float32)
+        t = np.concatenate([b[1] + np.arange(b[3].size, dtype=np.int64) * b[2] for b in kept])
+        v = np.concatenate([b[3] for b in kept])
+        i0, i1 = np.searchsorted(t, [start_s, end_s], side="left")
+        return t[i0:i1], v[i0:i1]
+
+
+def window_reader_for(recording: Any, run: Any, declared_block_samples: int | None) -> SensorWindowReader | None:
+    """A window reader for ``run`` of a loaded :class:`McapRecording`, or None when it cannot be used.
+
+    It can when the recording is one file whose summary and chunk index are intact, with messages in
+    chunks, and no run restarted within it (one instance per run id).
+    """
+    if len(recording.paths) != 1 or getattr(run, "instance", 0) != 0:
+        return None
+    if any(getattr(r, "instance", 0) != 0 for r in recording.runs):
+        return None
+    path = recording.paths[0]
+    with open_recording_file(path) as (_mm, layout):
+        if layout.scanned is not None or not layout.chunks or not layout.from_summary:
+            return None
+    return SensorWindowReader(path, layout, run.rig, run.run_id, declared_block_samples)

@@ -17,7 +17,6 @@ replay is doing, and written again with the replays' outcomes once they have fin
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import threading
 import time
@@ -164,10 +163,10 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
         flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}")
     else:
         try:
-            flutter_json = json.loads(onset_path.read_text(encoding="utf-8"))
+            flutter_json = strict_json.load_file(onset_path, "flutter onset document")
             seconds = max(0.0, onset_path.stat().st_mtime - started_at)
             flutter_outcome = StepOutcome(f"flutter:{rig}", "ok", seconds, "", str(report_log))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, strict_json.JsonInputError):
             message = report_outcome.message or f"the report wrote no onset document {str(onset_path)!r}"
             flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}", status="failed",
                                                   message=message)
@@ -203,8 +202,8 @@ class _Replays:
         replay_log = where / "replay.log"
         cmd = python_module_command("daq.cli") + ["replay", str(self._recording), "--save", str(where / "campaign.rrd"),
                                                   "--force", "--run", run_id_of(rig, self._opts.seed + i)]
-        if calibration is not None:
-            cmd += ["--calibration", str(calibration)]
+        if calibration is not None:  # the sensors in physical units only: the .rrd of a plain replay's size
+            cmd += ["--calibration", str(calibration), "--physical-only"]
         with self._lock:
             self._futures[rig] = self._pool.submit(
                 _run_step, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), self._log,
@@ -282,8 +281,10 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
     def lco_comparison(path: Path) -> list[dict[str, Any]]:
         """The report's per-dwell LCO comparison (``lco_comparison.json``), trimmed for summary.json."""
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+            doc = strict_json.load_file(path, "LCO comparison")
+        except (OSError, strict_json.JsonInputError):
+            return []
+        if not isinstance(doc, dict) or not isinstance(doc.get("dwells", []), list):
             return []
         return [{"alpha_deg": d.get("alpha_deg"), **{k: d.get(k) for k in lco_keys}} for d in doc.get("dwells", [])]
 

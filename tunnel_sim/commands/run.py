@@ -27,7 +27,8 @@ import time
 from daq.wire import strict_json
 from daq.wire.session import (DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args,
                          exposure_warning, open_session)
-from tunnel_sim.commands._common import add_config_argument, config_from_args as sim_config_from_args
+from tunnel_sim.commands._common import WALL_LIMIT_S, add_config_argument, duration_type
+from tunnel_sim.commands._common import config_from_args as sim_config_from_args
 
 DEFAULT_NODE_NAME = "tunnel"
 EXIT_RIG_IN_USE = 4
@@ -50,13 +51,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="step only up to the hold time that the node's run_until command sets (starts at 0 s): a "
                         "controller commanding the rig while it is held gets every command at the boundary it chose")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="end the run at this simulation time, s")
+    p.add_argument("--duration", type=duration_type("--duration", WALL_LIMIT_S), default=None, metavar="S",
+                   help="end the run at this simulation time, s")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the turbulence and sensor noise (default 0)")
     p.add_argument("--script", default=None, metavar="FILE",
                    help='commands at simulation times: JSON list or lines of {"t_s": 2.0, "action": "set_speed", "speed_mps": 30}')
     p.add_argument("--model", choices=("full", "rom"), default=None, help="aerodynamic model (default: [node] aero_model, full)")
     p.add_argument("--run-id", default=None, help="run id (default: a fresh uuid; give one to reproduce a run's bytes)")
-    p.add_argument("--wait-subscriber", type=float, default=5.0, metavar="S",
+    p.add_argument("--wait-subscriber", type=duration_type("--wait-subscriber", WALL_LIMIT_S), default=5.0, metavar="S",
                    help="wait up to S wall seconds for a subscriber (e.g. the recorder) before the run starts (default 5)")
     add_config_argument(p)
     add_session_arguments(p, default_listen=[DEFAULT_ENDPOINT])

@@ -28,6 +28,10 @@ SENSOR_RING = 8192
 """Default capacity of the Zenoh ring of the sensor blocks, messages (0.1 s blocks: 400 s of one channel)."""
 
 
+LATENCY_KEPT = 20_000
+"""Sensor blocks whose latency a run keeps (the latest; about 17 min of a rig's two 10 Hz channels): the
+median and 95th percentile are over them, the maximum over the whole run. A day's run keeps no more."""
+
 @dataclass
 class MonitorOptions:
     """How to monitor.
@@ -50,6 +54,8 @@ class MonitorOptions:
         Plate frames that reach the monitor later than this after their publication are skipped, s.
     cache_dir : path or None
         Structural-model cache.
+    compact_saved : bool
+        Compact each saved ``.rrd`` once its run has ended (:func:`viewer.monitor.live.compact_rrd`).
     ring_messages : int
         Capacity of the Zenoh ring buffer of the sensor blocks (all channels), messages; the truth's is a
         quarter of it. Beyond it, the oldest are overwritten (a gap in the monitor, never a wait in the node).
@@ -66,6 +72,7 @@ class MonitorOptions:
     spectrum_window_s: float = 4.0
     spectrum_interval_s: float = 0.25
     flush_interval_s: float = 0.02
+    compact_saved: bool = True
     max_frame_lag_s: float = 0.5
     cache_dir: str | Path | None = None
     ring_messages: int = SENSOR_RING
@@ -107,12 +114,15 @@ class MonitorRun:
     end_reason: str = ""
     node_gone_monotonic: float | None = None
     late_messages: int = 0
-    latency_s: list[float] = field(default_factory=list)
+    latency_s: deque = field(default_factory=lambda: deque(maxlen=LATENCY_KEPT))  # the latest blocks' latencies
+    latency_max_s: float | None = None  # over the whole run
+    pending_frames: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # plate frames to send
     pending_publish_ns: list[tuple[float, int]] = field(default_factory=list)  # (block's last sample s, publish ns)
     accel: deque = field(default_factory=deque)
     accel_rate_hz: float | None = None
     accel_t_end_s: float = 0.0
     spectra: int = 0
+    compacted: dict | None = None  # the saved file's compaction (bytes before, after, status)
     last_spectrum: LiveSpectrum | None = None
     blueprint_key: tuple = ()
     status_seen: tuple = (0, 0, 0)
@@ -125,14 +135,15 @@ class MonitorRun:
         if not self.latency_s:
             return {"median_s": None, "p95_s": None, "max_s": None}
         a = np.asarray(self.latency_s)
-        return {"median_s": float(np.median(a)), "p95_s": float(np.percentile(a, 95)), "max_s": float(a.max())}
+        top = float(a.max()) if self.latency_max_s is None else max(self.latency_max_s, float(a.max()))
+        return {"median_s": float(np.median(a)), "p95_s": float(np.percentile(a, 95)), "max_s": top}
 
     def as_dict(self) -> dict[str, Any]:
         d = self.summary.as_dict()
         d.update({"index": self.index, "file": str(self.path) if self.path else None, "joined_at_s": self.joined_at_s,
                   "ended": self.ended, "end_reason": self.end_reason, "mesh_frames_skipped": self.frames_skipped,
                   "mesh_frames_before_plate": self.frames_waiting, "late_messages": self.late_messages,
-                  "latency": self.latency_stats(), "spectra": self.spectra,
+                  "latency": self.latency_stats(), "spectra": self.spectra, "compacted": self.compacted,
                   "dominant_hz": self.last_spectrum.dominant_hz if self.last_spectrum else None,
                   "lco_amplitude_v": self.last_spectrum.lco_amplitude_v if self.last_spectrum else None})
         return d
