@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import tunnel_sim.structure.cache as cache
-from tests.test_rom_cache import RA, CountingCompute, assert_same_rom, coarse_system
-from tests.test_structure_cache import counting_builds, small_config  # noqa: F401 (fixture)
+from test_rom_cache import RA, CountingCompute, assert_same_rom, coarse_system
+from test_structure_cache import counting_builds, small_config  # noqa: F401 (fixture)
 from tunnel_sim.aero.rom_cache import RomDiskCache, rom_cache_key
 from tunnel_sim.storage.npz_store import InvalidCacheFile, read_checked_npz, write_checked_npz
 from tunnel_sim.structure import load_structural_model
