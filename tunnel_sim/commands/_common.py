@@ -22,6 +22,31 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
     return load_config(getattr(args, "config", None))
 
 
+def plan_from_args(args: argparse.Namespace, cfg: SimConfig) -> Any:
+    """The campaign plan that ``--paper``, ``--alphas``, ``--speeds`` and ``--dwell`` ask for.
+
+    Shared by ``tunnel-sim campaign`` and ``tunnel-sim fleet``; the angles are checked against the mount's range
+    of ``cfg``. Returns a :class:`tunnel_sim.campaign.CampaignPlan`; raises ValueError with the one line to print.
+    """
+    import dataclasses
+
+    from tunnel_sim.campaign import PAPER_PLAN, QUICK_PLAN
+
+    changes: dict[str, Any] = {}
+    if args.alphas:
+        changes["alphas_deg"] = tuple(args.alphas)
+    if args.speeds:
+        changes["speeds_mps"] = tuple(args.speeds)
+    if args.dwell is not None:
+        changes["dwell_s"] = args.dwell
+    plan = dataclasses.replace(PAPER_PLAN if args.paper else QUICK_PLAN, **changes)
+    bad = [a for a in plan.alphas_deg if not cfg.mount.alpha_min_deg <= a <= cfg.mount.alpha_max_deg]
+    if bad:
+        raise ValueError(f"--alphas: angles {bad} are outside the mount's range "
+                         f"[{cfg.mount.alpha_min_deg:g}, {cfg.mount.alpha_max_deg:g}] deg")
+    return plan
+
+
 def print_json(obj: Any) -> None:
     """Print ``obj`` (numpy arrays and scalars allowed) as strict JSON on stdout (non-finite floats as null)."""
     strict_json.dump(obj, sys.stdout, indent=2)

@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from tunnel_sim.commands._common import SIMULATED_LIMIT_S, alphas_type, duration_type, speeds_type
+from tunnel_sim.commands._common import SIMULATED_LIMIT_S, alphas_type, duration_type, plan_from_args, speeds_type
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -125,26 +125,14 @@ def run(args: argparse.Namespace) -> int:
         return _run_clearance(args)
     if args.clearance_config:
         return _refuse("--clearance-config needs --clearance")
-    from tunnel_sim.campaign import PAPER_PLAN, QUICK_PLAN, CampaignError, CampaignOptions, run_campaign
+    from tunnel_sim.campaign import CampaignError, CampaignOptions, run_campaign
     from tunnel_sim.config_toml import load_config
 
-    base = PAPER_PLAN if args.paper else QUICK_PLAN
-    changes = {}
-    if args.alphas:
-        changes["alphas_deg"] = tuple(args.alphas)
-    if args.speeds:
-        changes["speeds_mps"] = tuple(args.speeds)
-    if args.dwell is not None:
-        changes["dwell_s"] = args.dwell
+    cfg = load_config(args.config)  # validate before starting anything
     try:
-        plan = dataclasses.replace(base, **changes)
+        plan = plan_from_args(args, cfg)
     except ValueError as exc:
         return _refuse(str(exc))
-    cfg = load_config(args.config)  # validate before starting anything
-    bad = [a for a in plan.alphas_deg if not cfg.mount.alpha_min_deg <= a <= cfg.mount.alpha_max_deg]
-    if bad:
-        return _refuse(f"--alphas: angles {bad} are outside the mount's range "
-                       f"[{cfg.mount.alpha_min_deg:g}, {cfg.mount.alpha_max_deg:g}] deg")
     fast = [u for u in plan.speeds_mps if u > cfg.tunnel.speed_max_mps]
     if fast:
         return _refuse(f"--speeds: {max(fast):g} m/s is above the tunnel's {cfg.tunnel.speed_max_mps:g} m/s")

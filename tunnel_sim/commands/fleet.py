@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
-from tunnel_sim.commands._common import SIMULATED_LIMIT_S, WALL_LIMIT_S, alphas_type, duration_type, speeds_type
+from tunnel_sim.commands._common import (SIMULATED_LIMIT_S, WALL_LIMIT_S, alphas_type, duration_type, plan_from_args,
+                                        speeds_type)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -62,7 +62,6 @@ def _fail(message: str) -> int:
 def run(args: argparse.Namespace) -> int:
     import math
 
-    from tunnel_sim.campaign.plan import PAPER_PLAN, QUICK_PLAN
     from tunnel_sim.config_toml import dump_toml, load_config
     from tunnel_sim.fleet import FleetError, FleetOptions, FleetSpec, members_of, parse_seeds, parse_vary, run_fleet
 
@@ -77,23 +76,11 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"--member-timeout must be a positive number of seconds, got {args.member_timeout!r}")
     if args.scheduler is not None and "://" not in args.scheduler:
         return _fail(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:8786")
-    base_plan = PAPER_PLAN if args.paper else QUICK_PLAN
-    changes = {}
-    if args.alphas:
-        changes["alphas_deg"] = tuple(args.alphas)
-    if args.speeds:
-        changes["speeds_mps"] = tuple(args.speeds)
-    if args.dwell is not None:
-        changes["dwell_s"] = args.dwell
+    base = load_config(args.config)  # a ConfigError: the CLI's one line, exit 2
     try:
-        plan = dataclasses.replace(base_plan, **changes)
+        plan = plan_from_args(args, base)
     except ValueError as exc:
         return _fail(str(exc))
-    base = load_config(args.config)  # a ConfigError: the CLI's one line, exit 2
-    bad = [a for a in plan.alphas_deg if not base.mount.alpha_min_deg <= a <= base.mount.alpha_max_deg]
-    if bad:
-        return _fail(f"angles {bad} are outside the mount's range [{base.mount.alpha_min_deg:g}, "
-                     f"{base.mount.alpha_max_deg:g}] deg")
     spec = FleetSpec(seeds=seeds, vary=vary, plan=plan, model=args.model, base_config_toml=dump_toml(base),
                      theory=not args.no_theory, replay=not args.no_replay, campaign_args=tuple(args.campaign_arg),
                      endpoint=args.endpoint)
