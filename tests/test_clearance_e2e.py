@@ -27,7 +27,7 @@ def _run(*args: str, timeout_s: float = 900.0) -> subprocess.CompletedProcess:
     (["--workers", "2"], "--workers does not go with --clearance"),
     (["--rigs", "a,b"], "one rig"),
     (["--clearance-config", "/nonexistent.toml"], "cannot read"),
-    (["--alphas", "40"], "outside the mount's range"),
+    (["--alphas", "40"], "outside the allowed range"),  # the shared range parser, before the mount's check
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, extra, says):
     proc = _run("campaign", "--clearance", "--out", str(tmp_path / "x"), *extra, timeout_s=60)

@@ -24,7 +24,7 @@ import signal
 import sys
 import time
 
-from daq.wire import strict_json
+from daq.wire import arguments, strict_json
 from daq.wire.session import (DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args,
                          exposure_warning, open_session)
 from tunnel_sim.commands._common import WALL_LIMIT_S, add_config_argument, duration_type
@@ -58,8 +58,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help='commands at simulation times: JSON list or lines of {"t_s": 2.0, "action": "set_speed", "speed_mps": 30}')
     p.add_argument("--model", choices=("full", "rom"), default=None, help="aerodynamic model (default: [node] aero_model, full)")
     p.add_argument("--run-id", default=None, help="run id (default: a fresh uuid; give one to reproduce a run's bytes)")
-    p.add_argument("--wait-subscriber", type=duration_type("--wait-subscriber", WALL_LIMIT_S), default=5.0, metavar="S",
-                   help="wait up to S wall seconds for a subscriber (e.g. the recorder) before the run starts (default 5)")
+    p.add_argument("--wait-subscriber", type=arguments.number_type("--wait-subscriber", 0.0, WALL_LIMIT_S, unit="s"), default=5.0, metavar="S",
+                   help="wait up to S wall seconds for a subscriber (e.g. the recorder) before the run starts (default 5; 0: start at once)")
     add_config_argument(p)
     add_session_arguments(p, default_listen=[DEFAULT_ENDPOINT])
     p.set_defaults(func=run)
