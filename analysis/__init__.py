@@ -49,7 +49,8 @@ if _TYPE_CHECKING:
     from analysis.data.samples import SampleTable, sample_table
     from analysis.data.export import export_table
     from analysis.prediction.identify import IdentifiedMode, DwellIdentification, identify_dwell
-    from analysis.prediction.predict import FlutterPrediction, predict_flutter
+    from analysis.prediction.predict import predict_flutter
+    from analysis.prediction.result import FlutterPrediction
     from analysis.prediction.recording import predict_from_recording
 
 _PUBLIC_MODULE_OF = {
@@ -82,7 +83,7 @@ _PUBLIC_MODULE_OF = {
     "IdentifiedMode": "prediction.identify",
     "DwellIdentification": "prediction.identify",
     "identify_dwell": "prediction.identify",
-    "FlutterPrediction": "prediction.predict",
+    "FlutterPrediction": "prediction.result",
     "predict_flutter": "prediction.predict",
     "predict_from_recording": "prediction.recording",
 }

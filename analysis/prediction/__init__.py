@@ -6,7 +6,8 @@ extrapolation, Zimmerman-Weissenburger, ARMA/Jury, the Noiray envelope test) and
 """
 
 from analysis.prediction.identify import DwellIdentification, IdentifiedMode, identify_dwell
-from analysis.prediction.predict import FlutterPrediction, predict_flutter
+from analysis.prediction.predict import predict_flutter
+from analysis.prediction.result import FlutterPrediction
 from analysis.prediction.recording import predict_from_recording
 
 __all__ = ["IdentifiedMode", "DwellIdentification", "FlutterPrediction", "identify_dwell", "predict_flutter",

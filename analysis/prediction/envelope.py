@@ -98,7 +98,7 @@ def envelope_statistics(y: np.ndarray, sample_rate_hz: float, modes: Sequence, b
 
 def onset_from_envelopes(dwells: Sequence):
     """The ``noiray_envelope`` prediction: the onset between the last resonance and the first LCO (module doc)."""
-    from analysis.prediction.predict import FlutterPrediction
+    from analysis.prediction.result import FlutterPrediction
 
     ds = sorted(dwells, key=lambda d: d.speed_mps)
     tested = [d for d in ds if isinstance(d.envelope, EnvelopeStatistics)]
