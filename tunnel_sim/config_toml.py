@@ -79,6 +79,19 @@ def load_config(path: str | Path | None = None) -> SimConfig:
     """
     if path is None:
         return SimConfig()
+    return config_from_dict(read_toml(path))
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file read as hostile input (``"-"``: standard input), at most MAX_CONFIG_BYTES.
+
+    Shared by every configuration file the product reads (the simulation's, the clearance plan's).
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is too large, is not UTF-8 or is not TOML; the message names the file.
+    """
     if str(path) == "-":
         import sys
 
@@ -105,7 +118,7 @@ def load_config(path: str | Path | None = None) -> SimConfig:
         raise ConfigError(str(path), "malformed TOML: arrays or inline tables nested too deeply to parse") from None
     except ValueError as exc:  # an integer of more than sys.get_int_max_str_digits() digits
         raise ConfigError(str(path), f"malformed TOML: a number cannot be read ({clip_text(str(exc), 120)})") from None
-    return config_from_dict(data)
+    return data
 
 
 MAX_CONFIG_BYTES = 1 << 20

@@ -13,13 +13,12 @@ or the dotted key. Example::
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
 from tunnel_sim.campaign.clearance.planner import ClearancePlanConfig
 from tunnel_sim.config import ConfigError
-from tunnel_sim.config_toml import MAX_CONFIG_BYTES, _build
+from tunnel_sim.config_toml import _build, read_toml
 
 __all__ = ["load_clearance_config", "clearance_config_from_dict", "clearance_config_to_dict"]
 
@@ -47,18 +46,7 @@ def load_clearance_config(path: str | Path | None) -> ClearancePlanConfig:
     if path is None:
         return ClearancePlanConfig()
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ConfigError(str(p), f"cannot read the clearance configuration: {exc.strerror}") from None
-    if len(raw) > MAX_CONFIG_BYTES:
-        raise ConfigError(str(p), f"{len(raw)} bytes; at most {MAX_CONFIG_BYTES} are read")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(str(p), "not UTF-8 text; TOML files are UTF-8") from None
-    except (tomllib.TOMLDecodeError, RecursionError, ValueError) as exc:
-        raise ConfigError(str(p), f"malformed TOML: {str(exc)[:160]}") from None
+    data = read_toml(p)
     extra = sorted(set(data) - {"clearance"})
     if extra:
         raise ConfigError(str(p), f"unknown table(s) {', '.join(extra)}: a clearance file holds [clearance] only")
