@@ -1,29 +1,31 @@
-"""How far to trust the flutter prediction: N seeds per case, the paper's plan and the clearance plan.
+"""How far to trust the flutter prediction: N seeds per case, the paper's plan and the clearance plan, on the fleet.
 
-Cases (issue 29): alpha 0 and 2 deg at modal damping 0.04; modal damping 0.02 and 0.08 at 0 deg. Each case
-is flown with ``--seeds`` seeds twice: once with the paper's plan (``tunnel-sim campaign --paper``: 10 to 52
-m/s in 2 m/s steps, 30 s dwells; the predictions then come from ``analysis.prediction.predict_from_recording``
-on its recording, every dwell below the onset the methods detect) and once with ``--clearance`` (its own final
-predictions, from ``clearance.json``). The truth is the model's own flutter speed U_f (``tunnel-sim flutter
---json`` with the same aerodynamics and configuration), which the plans never see.
+Cases (issue 29): alpha 0 and 2 deg at modal damping 0.04; modal damping 0.02 and 0.08 at 0 deg. Each case is
+flown with ``--seeds`` seeds twice: once with the paper's plan (10 to 52 m/s in 2 m/s steps, 30 s dwells; the
+predictions then come from :func:`analysis.prediction.predict_from_recording` on each member's recording, every
+dwell below the onset the methods detect) and once with the clearance plan (its own final predictions, from the
+member's ``clearance.json``). The truth is the model's own flutter speed U_f of each member's configuration and
+angle, which the fleet computes beside the members (``model_flutter_speed_mps`` in ``fleet.json``, the same
+function as ``tunnel-sim flutter --json`` with the same aerodynamics) and which the plans never see.
 
-Per case, plan and method it prints: how many seeds gave a flutter speed, the bias and RMS error relative to
-U_f (%), the mean half-width of the 90 % interval (% of U_f, over the seeds where both ends are finite), its
-coverage (fraction of the seeds whose interval holds U_f; a seed without an interval counts as a miss), the
-coverage of the one-sided 90 % lower bound (fraction with the bound at or below U_f), the overshoots (dwells
-flown at or above U_f, summed over the seeds) and the simulated minutes per angle (mean).
+The members run on the Dask fleet (``tunnel-sim fleet``, issue 30): per plan and angle one fleet, ``--seeds 1:N``
+x ``--vary structure.modal_damping=...``, on a LocalCluster of ``--workers`` processes (or ``--scheduler``, a
+cluster's address), each member on its own Zenoh endpoint in its own process group. A second run with more seeds
+(``--resume``) flies only the new members; ``--repredict`` computes the paper plan's predictions again from the
+kept recordings (after a change to the prediction code) without flying anything.
 
-The members run in parallel as separate ``tunnel-sim campaign`` processes (a process pool of ``--jobs``), each
-in its own output folder with its own rig name (so two campaigns on one host never exchange a message even if
-they were to meet on an endpoint; each node listens on a free loopback port of its own). Results are kept per
-member in ``--out`` (``members/*.json``): a second run with more seeds flies only the new ones.
+Per case, plan and method it prints: how many seeds gave a flutter speed, the bias and RMS error relative to U_f
+(%), the mean half-width of the 90 % interval (% of U_f, over the seeds where both ends are finite), its coverage
+(fraction of the seeds whose interval holds U_f; a seed without an interval counts as a miss), the coverage of the
+one-sided 90 % lower bound (fraction with the bound at or below U_f), the overshoots (dwells flown at or above U_f,
+summed over the seeds) and the simulated minutes per angle (mean).
 
 ROM node by default (``--model rom``): the reduced-order aerodynamics, about 10x faster than the full lattice;
 U_f is then the ROM's own.
 
 Usage::
 
-    nice python benchmarks/bench_flutter_prediction.py --seeds 20 --jobs 2 --out /tmp/bench_flutter
+    nice python benchmarks/bench_flutter_prediction.py --seeds 20 --workers 2 --out /tmp/bench_flutter
 """
 
 from __future__ import annotations
@@ -35,8 +37,7 @@ import os
 import subprocess
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -51,21 +52,7 @@ CASES = {
 
 PLANS = ("paper", "clearance")
 METHODS = ("zimmerman_weissenburger", "damping_extrapolation", "arma_jury", "noiray_envelope")
-
-
-@dataclass(frozen=True)
-class Member:
-    case: str
-    plan: str
-    seed: int
-
-    @property
-    def name(self) -> str:
-        return f"{self.case}_{self.plan}_s{self.seed}"
-
-    @property
-    def rig(self) -> str:
-        return "b" + "".join(ch for ch in self.name if ch.isalnum())[:40]
+DAMPING_KEY = "structure.modal_damping"
 
 
 def _env() -> dict[str, str]:
@@ -74,79 +61,114 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _tunnel_sim(*args: str, timeout_s: float = 7200.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tunnel_sim.cli", *args], capture_output=True, text=True,
-                          env=_env(), timeout=timeout_s)
+def fleets_of(cases: list[str]) -> dict[float, list[float]]:
+    """The fleets to fly per plan: angle of attack (deg) -> the modal dampings of its cases."""
+    out: dict[float, list[float]] = {}
+    for c in cases:
+        alpha, zeta = CASES[c]
+        out.setdefault(alpha, []).append(zeta)
+    return out
 
 
-def case_config(out: Path, case: str) -> Path:
-    """The case's configuration TOML (the modal damping; everything else the paper's)."""
-    _, zeta = CASES[case]
-    path = out / "configs" / f"{case}.toml"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(f"[structure]\nmodal_damping = {zeta!r}\n", encoding="utf-8")
-    return path
+def case_of(alpha_deg: float, zeta: float) -> str | None:
+    return next((c for c, (a, z) in CASES.items() if abs(a - alpha_deg) < 1e-9 and abs(z - zeta) < 1e-12), None)
 
 
-def truth(out: Path, case: str, model: str) -> float:
-    """U_f of the case from ``tunnel-sim flutter --json`` (same model and configuration as the node), m/s."""
-    alpha, _ = CASES[case]
-    proc = _tunnel_sim("flutter", "--json", "--model", model, "--alpha", str(alpha), "--config",
-                       str(case_config(out, case)))
-    if proc.returncode != 0:
-        raise RuntimeError(f"tunnel-sim flutter failed for {case}: {proc.stderr.strip()[-300:]}")
-    doc = json.loads(proc.stdout)
-    if doc.get("flutter_speed_mps") is None:
-        raise RuntimeError(f"tunnel-sim flutter found no flutter speed for {case}")
-    return float(doc["flutter_speed_mps"])
+def fly_fleet(out: Path, plan: str, alpha_deg: float, zetas: list[float], seeds: str, model: str,
+              workers: int | None, scheduler: str | None, clearance_config: str | None) -> tuple[Path, int, float]:
+    """``tunnel-sim fleet`` of one plan at one angle (``--resume``): its folder, exit code and wall time, s."""
+    where = out / "fleets" / f"{plan}_a{alpha_deg:g}"
+    cmd = [sys.executable, "-m", "tunnel_sim.cli", "fleet", "--seeds", seeds, "--alphas", repr(alpha_deg),
+           "--model", model, "--vary", f"{DAMPING_KEY}=" + ",".join(repr(z) for z in zetas),
+           "--no-theory", "--no-replay", "--out", str(where)]
+    cmd += ["--paper"] if plan == "paper" else ["--clearance"] + (
+        ["--clearance-config", clearance_config] if clearance_config else [])
+    cmd += ["--scheduler", scheduler] if scheduler else (["--workers", str(workers)] if workers else [])
+    if (where / "fleet.json").exists():
+        cmd.append("--resume")
+    print(f"$ {' '.join(cmd[2:])}", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    code = subprocess.run(cmd, env=_env()).returncode
+    return where, code, time.perf_counter() - t0
 
 
-def _paper_predictions(where: Path) -> list[dict]:
+def _paper_predictions(recording: str, calibration: str) -> list[dict]:
     from analysis.calibration.io import load_calibration
     from analysis.prediction import predict_from_recording
 
-    doc = predict_from_recording(where / "recording.mcap", load_calibration(where / "calibration.json"))
+    doc = predict_from_recording(recording, load_calibration(calibration))
     angles = doc.get("angles", [])
     return list(angles[0].get("predictions", [])) if angles else []
 
 
-def fly(member: Member, out: Path, model: str, clearance_config: str | None = None) -> dict:
-    """Fly one member and return its record (predictions, speeds flown, simulated time), or its error."""
-    alpha, _ = CASES[member.case]
-    where = out / "runs" / member.name
-    args = ["campaign", "--alphas", str(alpha), "--model", model, "--seed", str(member.seed), "--config",
-            str(case_config(out, member.case)), "--no-theory", "--no-replay", "--rigs", member.rig, "--out",
-            str(where), "--force"]
-    args += ["--paper"] if member.plan == "paper" else ["--clearance"] + (
-        ["--clearance-config", clearance_config] if clearance_config else [])
-    t0 = time.perf_counter()
-    proc = None
-    for _attempt in range(2):  # a port taken between its choice and the node's bind: fly it again
-        proc = _tunnel_sim(*args)
-        if proc.returncode in (0, 2, 3):
-            break
-    wall = time.perf_counter() - t0
-    rec: dict = {"member": member.__dict__, "wall_s": wall, "exit": proc.returncode if proc else None}
-    if proc is None or proc.returncode not in (0, 2, 3):
-        rec["error"] = (proc.stderr.strip().splitlines() or ["no output"])[-1] if proc else "not run"
-        return rec
+def _predict_job(job: tuple[str, str, str]) -> tuple[str, list[dict] | None, str | None]:
+    cache, recording, calibration = job
     try:
-        if member.plan == "paper":
-            from tunnel_sim.campaign import PAPER_PLAN
+        preds = _paper_predictions(recording, calibration)
+    except Exception as exc:  # noqa: BLE001 - a member that cannot be predicted is reported, not fatal
+        return cache, None, f"{type(exc).__name__}: {exc}"[:300]
+    Path(cache).write_text(json.dumps(preds, indent=1), encoding="utf-8")
+    return cache, preds, None
 
-            rec["predictions"] = _paper_predictions(where)
-            rec["speeds_flown_mps"] = list(PAPER_PLAN.speeds_mps)
-            rec["simulated_s_per_angle"] = PAPER_PLAN.sweep_length_s - PAPER_PLAN.spin_down_s
-        else:
-            doc = json.loads((where / "clearance.json").read_text(encoding="utf-8"))
-            angle = doc["angles"][0]
-            rec["predictions"] = angle.get("final_predictions", [])
-            rec["speeds_flown_mps"] = [d["speed_mps"] for d in angle["dwells"]]
-            rec["simulated_s_per_angle"] = angle["simulated_s"]
-            rec["stop_reason"] = angle.get("stop_reason")
-    except Exception as exc:  # noqa: BLE001 - a member that cannot be read is reported, not fatal
-        rec["error"] = f"{type(exc).__name__}: {exc}"
-    return rec
+
+def collect(out: Path, fleet_dirs: list[tuple[str, Path]], cases: list[str], seeds: set[int], jobs: int,
+            repredict: bool) -> tuple[list[dict], dict[str, float]]:
+    """Every member of the fleets as a record (case, plan, seed, predictions, speeds flown, simulated s), and
+    U_f per case from the fleets' model flutter speeds."""
+    from tunnel_sim.campaign import PAPER_PLAN
+
+    records: list[dict] = []
+    truths: dict[str, float] = {}
+    todo: list[tuple[str, str, str]] = []
+    for plan, where in fleet_dirs:
+        doc = json.loads((where / "fleet.json").read_text(encoding="utf-8"))
+        for m in doc["members"]:
+            zeta = float(m["overrides"][DAMPING_KEY])
+            res = (m.get("results") or [{}])[0]
+            case = case_of(float(res.get("alpha_deg", math.nan)), zeta) if res else None
+            if case is None or case not in cases or m["seed"] not in seeds:
+                continue
+            rec: dict = {"member": {"case": case, "plan": plan, "seed": m["seed"]}, "wall_s": m.get("wall_time_s"),
+                         "directory": str(where / m["directory"])}
+            if m["status"] != "complete":
+                rec["error"] = f"{m['status']}: {m.get('reason')}"
+                records.append(rec)
+                continue
+            if res.get("model_flutter_speed_mps") is not None:
+                truths.setdefault(case, float(res["model_flutter_speed_mps"]))
+            if plan == "clearance":
+                flown = res.get("clearance") or {}
+                rec["predictions"] = res.get("predictions") or []
+                rec["speeds_flown_mps"] = flown.get("speeds_flown_mps", [])
+                rec["simulated_s_per_angle"] = flown.get("simulated_s") or math.nan
+                rec["stop_reason"] = flown.get("stop_reason")
+            else:
+                rec["speeds_flown_mps"] = list(PAPER_PLAN.speeds_mps)
+                rec["simulated_s_per_angle"] = PAPER_PLAN.sweep_length_s - PAPER_PLAN.spin_down_s
+                folder = where / m["directory"]
+                (out / "predictions").mkdir(parents=True, exist_ok=True)
+                cache = out / "predictions" / f"{case}_s{m['seed']}.json"
+                if cache.exists() and not repredict:
+                    rec["predictions"] = json.loads(cache.read_text(encoding="utf-8"))
+                else:
+                    todo.append((str(cache), str(folder / "recording.mcap"), str(folder / "calibration.json")))
+                    rec["predictions_cache"] = str(cache)
+            records.append(rec)
+    if todo:
+        print(f"predicting {len(todo)} paper-plan recording(s), {jobs} at a time", file=sys.stderr, flush=True)
+        done: dict[str, tuple[list[dict] | None, str | None]] = {}
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for cache, preds, err in pool.map(_predict_job, todo):
+                done[cache] = (preds, err)
+        for rec in records:
+            cache = rec.pop("predictions_cache", None)
+            if cache is not None:
+                preds, err = done[cache]
+                if err is not None:
+                    rec["error"] = err
+                else:
+                    rec["predictions"] = preds
+    return records, truths
 
 
 def _pct(x: float) -> str:
@@ -206,56 +228,61 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds per case and plan (default 20)")
     ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--jobs", type=int, default=2, help="campaigns flown at a time (default 2)")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, help="worker processes of the fleets' LocalCluster (default 2)")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786", help="fly on this Dask cluster instead")
+    ap.add_argument("--jobs", type=int, default=2, help="paper-plan recordings predicted at a time (default 2)")
     ap.add_argument("--model", choices=("rom", "full"), default="rom", help="aerodynamics of the node (default rom)")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {', '.join(CASES)}")
     ap.add_argument("--plans", default=",".join(PLANS), help="paper,clearance or one of them")
     ap.add_argument("--clearance-config", default=None, metavar="FILE",
                     help="a [clearance] TOML for the clearance plan (default: the plan's documented defaults)")
+    ap.add_argument("--repredict", action="store_true",
+                    help="predict the paper plan again from the kept recordings (nothing is flown again)")
     ap.add_argument("--out", default="/tmp/bench_flutter_prediction", help="working folder (kept, resumable)")
     args = ap.parse_args(argv)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     plans = [p.strip() for p in args.plans.split(",") if p.strip()]
     bad = [c for c in cases if c not in CASES] + [p for p in plans if p not in PLANS]
-    if bad or args.seeds < 1 or args.jobs < 1:
-        print(f"bench_flutter_prediction: bad --cases/--plans/--seeds/--jobs ({bad})", file=sys.stderr)
+    if bad or args.seeds < 1 or args.jobs < 1 or (args.workers is not None and args.workers < 1):
+        print(f"bench_flutter_prediction: bad --cases/--plans/--seeds/--workers/--jobs ({bad})", file=sys.stderr)
         return 2
     out = Path(args.out)
-    (out / "members").mkdir(parents=True, exist_ok=True)
-    truths = {c: truth(out, c, args.model) for c in cases}
-    for c, u in truths.items():
-        print(f"U_f {c}: {u:.3f} m/s ({args.model})", file=sys.stderr)
-    members = [Member(c, p, s) for s in range(args.first_seed, args.first_seed + args.seeds) for c in cases
-               for p in plans]
-    records, todo = [], []
-    for m in members:
-        path = out / "members" / f"{m.name}.json"
-        if path.exists():
-            records.append(json.loads(path.read_text(encoding="utf-8")))
-        else:
-            todo.append(m)
-    print(f"{len(members)} members, {len(records)} done before, {len(todo)} to fly, {args.jobs} at a time",
-          file=sys.stderr)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = f"{args.first_seed}:{args.first_seed + args.seeds - 1}"
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {pool.submit(fly, m, out, args.model, args.clearance_config): m for m in todo}
-        for fut in as_completed(futures):
-            m = futures[fut]
-            rec = fut.result()
-            (out / "members" / f"{m.name}.json").write_text(json.dumps(rec, indent=1), encoding="utf-8")
-            records.append(rec)
-            status = rec.get("error") or f"{len(rec.get('speeds_flown_mps', []))} dwells"
-            print(f"[{time.perf_counter() - t0:6.0f} s] {m.name}: {status} ({rec['wall_s']:.0f} s)", file=sys.stderr)
-    records = [r for r in records if Member(**r["member"]) in members]
+    fleet_dirs, fleet_walls = [], {}
+    for plan in plans:
+        for alpha, zetas in fleets_of(cases).items():
+            where, code, wall = fly_fleet(out, plan, alpha, zetas, seeds, args.model, args.workers, args.scheduler,
+                                          args.clearance_config)
+            if not (where / "fleet.json").exists():
+                print(f"bench_flutter_prediction: the {plan} fleet at {alpha:g} deg did not start (exit {code})",
+                      file=sys.stderr)
+                return 1
+            fleet_dirs.append((plan, where))
+            fleet_walls[f"{plan}_a{alpha:g}"] = wall
+    fly_s = time.perf_counter() - t0
+    records, truths = collect(out, fleet_dirs, cases, set(range(args.first_seed, args.first_seed + args.seeds)),
+                              args.jobs, args.repredict)
+    missing = [c for c in cases if c not in truths]
+    if missing:
+        print(f"bench_flutter_prediction: no model flutter speed for {missing}", file=sys.stderr)
+        return 1
     failed = [r for r in records if "error" in r]
     rows = summarise(records, truths)
-    print(f"\nflutter prediction against the model's U_f ({args.model} node), seeds "
-          f"{args.first_seed}..{args.first_seed + args.seeds - 1}; failed members: {len(failed)}")
+    print(f"\nflutter prediction against the model's U_f ({args.model} node), seeds {seeds}, on the Dask fleet "
+          f"({args.scheduler or f'LocalCluster, {args.workers} worker(s)'}); members {len(records)}, failed "
+          f"{len(failed)}; flying {fly_s:.0f} s wall this run, then predicting {time.perf_counter() - t0 - fly_s:.0f} s")
+    for c in cases:
+        print(f"  U_f {c}: {truths[c]:.3f} m/s")
     print(format_table(rows))
     for r in failed:
-        print(f"  failed: {Member(**r['member']).name}: {r['error']}")
+        m = r["member"]
+        print(f"  failed: {m['case']}_{m['plan']}_s{m['seed']}: {r['error']}")
     strict = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in rows]
-    (out / "summary.json").write_text(json.dumps({"truths": truths, "rows": strict}, indent=1, allow_nan=False),
+    (out / "summary.json").write_text(json.dumps({"truths": truths, "rows": strict, "seeds": seeds,
+                                                  "fleet_wall_s": fleet_walls}, indent=1, allow_nan=False),
                                       encoding="utf-8")
     return 0
 

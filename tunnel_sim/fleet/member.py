@@ -129,7 +129,8 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
         ``name``, ``seed``, ``overrides``, ``config_toml``, ``config_sha256``, ``campaign_args`` (list of str),
         ``directory`` (absolute member folder), ``fleet_dir``, ``endpoint`` (``unix`` or ``tcp``),
         ``timeout_s``, ``token`` (this fleet run), ``cancel_event`` (name of a Dask event, or None),
-        ``python`` (interpreter to use, or None for this one's).
+        ``python`` (interpreter to use, or None for this one's), ``clearance_toml`` (optional: the clearance
+        plan's ``[clearance]`` table, written to ``clearance.toml`` and passed as ``--clearance-config``).
 
     Returns
     -------
@@ -152,6 +153,9 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
     python = task.get("python") or sys.executable
     campaign = [python, "-m", "tunnel_sim.cli", "campaign", "--out", str(folder), "--seed", str(task["seed"]),
                 "--config", str(folder / "config.toml"), "--listen", endpoint] + list(task["campaign_args"])
+    if task.get("clearance_toml"):
+        (folder / "clearance.toml").write_text(task["clearance_toml"], encoding="utf-8")
+        campaign += ["--clearance-config", str(folder / "clearance.toml")]
     cmd = [python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid())]
     if sock_dir is not None:
         cmd += ["--remove", str(sock_dir)]

@@ -4,6 +4,8 @@ Per angle: the measured onset (``onset_speed_mps``, ``onset_frequency_hz``, its 
 member's analysis made them, the flutter predictions with their 90 % intervals (``predictions``: the
 ``analysis predict-flutter`` form, ``{"method", "flutter_speed_mps", "interval_90_mps", "lower_bound_90_mps"}``,
 taken from the summary row or from the onset document's angle when either holds them; absent otherwise).
+A member that flew the clearance plan (``clearance.json``) gives the plan's own final predictions instead, and
+``clearance``: the speeds it flew (m/s, in order), its simulated seconds at that angle and why it stopped.
 """
 
 from __future__ import annotations
@@ -50,24 +52,41 @@ def _read(path: Path) -> Any:
         return None
 
 
+def _same_angle(a: Any, alpha: float) -> bool:
+    return isinstance(a, dict) and _number(a.get("alpha_deg")) is not None and abs(float(a["alpha_deg"]) - alpha) < 1e-9
+
+
+def _clearance_outcome(angle: dict[str, Any]) -> dict[str, Any]:
+    dwells = angle.get("dwells") if isinstance(angle.get("dwells"), list) else []
+    speeds = [_number(d.get("speed_mps")) for d in dwells if isinstance(d, dict)]
+    return {"speeds_flown_mps": [u for u in speeds if u is not None],
+            "simulated_s": _number(angle.get("simulated_s")), "stop_reason": str(angle.get("stop_reason", ""))[:300]}
+
+
 def member_results(folder: Path) -> list[dict[str, Any]]:
     """Per angle of the member's campaign (and rig), its results; empty if the summary is not there."""
     summary = _read(folder / "summary.json")
     onset = _read(folder / "flutter.json")
     onset_angles = onset.get("angles", []) if isinstance(onset, dict) else []
+    clearance = _read(folder / "clearance.json") if (folder / "clearance.json").exists() else None
+    clearance_angles = clearance.get("angles", []) if isinstance(clearance, dict) else []
     rows = summary.get("summary", []) if isinstance(summary, dict) else []
     out = []
     for row in rows:
         if not isinstance(row, dict) or _number(row.get("alpha_deg")) is None:
             continue
         alpha = float(row["alpha_deg"])
-        angle = next((a for a in onset_angles if isinstance(a, dict) and _number(a.get("alpha_deg")) is not None
-                      and abs(float(a["alpha_deg"]) - alpha) < 1e-9), None)
+        angle = next((a for a in onset_angles if _same_angle(a, alpha)), None)
+        flown = next((a for a in clearance_angles if _same_angle(a, alpha)), None)
         result = {"rig": row.get("rig"), "alpha_deg": alpha,
                   "onset_speed_mps": _number(row.get("onset_speed_mps")),
                   "onset_uncertainty_mps": _number(row.get("onset_uncertainty_mps")),
                   "onset_frequency_hz": _number(row.get("onset_frequency_hz"))}
-        preds = _predictions(row, angle)
+        if flown is not None:
+            preds = _predictions({"predictions": flown.get("final_predictions")})
+            result["clearance"] = _clearance_outcome(flown)
+        else:
+            preds = _predictions(row, angle)
         if preds is not None:
             result["predictions"] = preds
         out.append(result)

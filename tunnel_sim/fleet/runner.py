@@ -134,7 +134,7 @@ def _task(spec: FleetSpec, m: Member, out: Path, opts: FleetOptions, token: str,
             "config_sha256": m.config_sha256, "campaign_args": spec.campaign_arguments(m.alpha_deg),
             "directory": str((out / "members" / m.name).resolve()), "fleet_dir": str(out.resolve()),
             "endpoint": spec.endpoint, "timeout_s": opts.member_timeout_s, "token": token, "cancel_event": event,
-            "python": None}
+            "python": None, "clearance_toml": spec.clearance_toml}
 
 
 def _entry(m: Member) -> dict[str, Any]:

@@ -198,6 +198,12 @@ class FleetSpec:
     split_angles : bool
         One member per angle of the plan as well (``tunnel-sim campaign --workers``): each flies the plan at
         its one angle.
+    clearance : bool
+        Each member flies the clearance plan (``tunnel-sim campaign --clearance``): the plan's angles are flown,
+        its speeds and dwell are not used (the plan chooses them in flight).
+    clearance_toml : str
+        The ``[clearance]`` table every member's plan reads (``--clearance-config``), as TOML text; empty: the
+        plan's documented defaults.
     """
 
     seeds: tuple[int, ...]
@@ -210,6 +216,8 @@ class FleetSpec:
     campaign_args: tuple[str, ...] = ()
     endpoint: str = "unix"
     split_angles: bool = False
+    clearance: bool = False
+    clearance_toml: str = ""
 
     def __post_init__(self) -> None:
         if self.model not in ("full", "rom"):
@@ -218,12 +226,20 @@ class FleetSpec:
             raise FleetError(f"endpoint {self.endpoint!r} is not one of unix, tcp")
         if not self.seeds:
             raise FleetError("a fleet needs at least one seed")
+        if self.clearance_toml and not self.clearance:
+            raise FleetError("a [clearance] table needs the clearance plan")
+        if self.clearance and self.split_angles:
+            raise FleetError("the clearance plan flies its angles one after the other in one member")
 
     def identity(self) -> dict[str, Any]:
         """What makes two fleets the same fleet (JSON-ready): a folder holding another identity is refused."""
+        plan: dict[str, Any] = {"alphas_deg": list(self.plan.alphas_deg)}
+        if self.clearance:  # the speeds and dwells are the plan's own choice in flight: its parameters say which
+            plan["clearance_sha256"] = hashlib.sha256(self.clearance_toml.encode()).hexdigest()
+        else:
+            plan.update({"speeds_mps": list(self.plan.speeds_mps), "dwell_s": self.plan.dwell_s})
         return {"seeds": list(self.seeds), "vary": {k: list(v) for k, v in self.vary.items()},
-                "plan": {"alphas_deg": list(self.plan.alphas_deg), "speeds_mps": list(self.plan.speeds_mps),
-                         "dwell_s": self.plan.dwell_s},
+                "plan": plan,
                 "model": self.model, "base_config_sha256": hashlib.sha256(self.base_config_toml.encode()).hexdigest(),
                 "theory": self.theory, "replay": self.replay, "campaign_args": list(self.campaign_args),
                 "split_angles": self.split_angles}
@@ -232,9 +248,13 @@ class FleetSpec:
         """The ``tunnel-sim campaign`` arguments of a member (plan, model, options); ``alpha_deg``: a member that
         flies that one angle of the plan."""
         alphas = self.plan.alphas_deg if alpha_deg is None else (alpha_deg,)
-        args = ["--alphas", ",".join(repr(float(a)) for a in alphas),
-                "--speeds", ",".join(repr(float(u)) for u in self.plan.speeds_mps),
-                "--dwell", repr(float(self.plan.dwell_s)), "--model", self.model]
+        args = ["--alphas", ",".join(repr(float(a)) for a in alphas)]
+        if self.clearance:  # the member's own clearance.toml (written from clearance_toml) is added by the member
+            args.append("--clearance")
+        else:
+            args += ["--speeds", ",".join(repr(float(u)) for u in self.plan.speeds_mps),
+                     "--dwell", repr(float(self.plan.dwell_s))]
+        args += ["--model", self.model]
         if not self.theory:
             args.append("--no-theory")
         if not self.replay:
