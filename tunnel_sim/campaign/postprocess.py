@@ -241,7 +241,10 @@ def compute_theory(config: "SimConfig | Path | str | None", alphas_deg: Sequence
     """The theory of a campaign's plan (:func:`tunnel_sim.aeroelastic.solvers.theory.theory_dataset`): JSON-ready dict.
 
     The LCO is taken where the recording measures it, at the accelerometer of the nodes' configuration
-    (RunInfo publishes the same position), as well as at the tip. Module-level and picklable, so that
+    (RunInfo publishes the same position), as well as at the tip. The structural roots are tracked over the
+    plan's speeds at every angle with the flutter model's aerodynamics (``root_sweeps``): the model's V-g and
+    V-f curves, which the report draws beside the modes identified at the same speeds and angles (like with
+    like: the same speeds, angle and configuration as each dwell). Module-level and picklable, so that
     :class:`~tunnel_sim.campaign.background.BackgroundCall` runs it in its own process while the nodes fly.
     """
     from tunnel_sim.aeroelastic.options.build import build_setup
@@ -254,7 +257,7 @@ def compute_theory(config: "SimConfig | Path | str | None", alphas_deg: Sequence
     cfg = config if isinstance(config, SimConfig) else load_config(config)
     acc = cfg.instruments.accelerometer
     return theory_dataset(build_setup(cfg, rom_source=rom_source_from_environment()), alphas_deg, speeds_mps, flutter_model, lco_model,
-                          point_m=[acc.x_m, acc.y_m], point_label="accelerometer")
+                          point_m=[acc.x_m, acc.y_m], point_label="accelerometer", sweep_model=flutter_model)
 
 
 def _theory_lco_model(opts: "CampaignOptions") -> str:
