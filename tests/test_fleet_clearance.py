@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 
-import psutil
 import pytest
 
 from tunnel_sim.cli import main as tunnel_sim_main
 from tunnel_sim.fleet import FleetError, FleetSpec
 from tunnel_sim.fleet.results import member_results
+from support.processes import processes_naming
 
 BASE = ["--model", "rom", "--alphas", "0", "--no-theory", "--no-replay"]
 
@@ -112,11 +112,5 @@ def test_a_clearance_fleet_flies_the_plan_and_reports_what_it_flew(tmp_path):
     assert res["clearance"]["simulated_s"] == pytest.approx(angle["simulated_s"])
     assert [p["method"] for p in res["predictions"]] == [p["method"] for p in angle["final_predictions"]]
     assert all(p["method"] for p in res["predictions"])
-    left = []
-    for p in psutil.process_iter(["cmdline"]):
-        try:
-            if any(str(out) in part for part in (p.info["cmdline"] or [])):
-                left.append(p)
-        except (psutil.NoSuchProcess, psutil.AccessDenied):
-            pass
+    left = processes_naming(out)
     assert not left, left
