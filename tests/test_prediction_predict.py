@@ -183,3 +183,40 @@ def test_an_unstable_looking_dwell_below_stable_ones_is_an_outlier_not_the_onset
     (de,) = predict_flutter(dwells, methods=["damping_extrapolation"])
     assert "past the onset" not in de.note and "kept although unstable-looking" in de.note and "28 m/s" in de.note
     assert 28.0 in de.dwells_used
+
+
+def _env(kind):
+    from analysis.prediction.envelope import EnvelopeStatistics
+
+    alpha = {"resonance": -1.0, "undecided": 0.1, "lco": 3.0}[kind]
+    return EnvelopeStatistics(alpha, 0.2, 0.0 if kind == "resonance" else 0.5, 3.0, 25.0, kind)
+
+
+def test_dwells_whose_envelope_is_no_longer_a_significant_resonance_are_left_out_at_the_top():
+    """The amplitude-stiffened dwell nearest flutter (envelope "undecided", its damping biased upward, as the ROM's
+    turbulence-driven plate shows at 0.97-1.0 U_f) is not fitted; an undecided dwell below resonances is kept.
+
+    Truth: damping linear in q reaching zero at 44 m/s, exact (sd 1e-4); the top dwell at 42 m/s carries the
+    stiffened damping 0.03 instead of the line's 0.0054. With it the crossing moves far above 44 m/s; without it
+    the prediction is the truth."""
+    u_f = 44.0
+    q_f = dynamic_pressure_pa(RHO, u_f)
+    dwells = []
+    for u in np.arange(26.0, 44.0, 2.0):
+        z = 0.06 * (1.0 - dynamic_pressure_pa(RHO, u) / q_f)
+        kind = "resonance"
+        if u == 42.0:
+            z, kind = 0.03, "undecided"
+        if u == 30.0:
+            kind = "undecided"
+        d = _dwell(u, [_mode(10.0 + 0.1 * u, 0.3, 0.3, 0.05, (1.0, 1.0)), _mode(30.0 - 0.15 * u, z, 0.05, 1e-4, (1.0, -1.0))])
+        dwells.append(DwellIdentification(d.speed_mps, d.alpha_deg, d.dynamic_pressure_pa, d.duration_s, d.modes,
+                                          envelope=_env(kind)))
+    (de,) = predict_flutter(dwells, methods=["damping_extrapolation"])
+    assert 42.0 not in de.dwells_used and 30.0 in de.dwells_used
+    assert "42 m/s (42: envelope not a significant resonance)" in de.note
+    assert de.flutter_speed_mps == pytest.approx(u_f, rel=1e-3)
+    (with_top,) = predict_flutter([DwellIdentification(d.speed_mps, d.alpha_deg, d.dynamic_pressure_pa, d.duration_s,
+                                                       d.modes) for d in dwells], methods=["damping_extrapolation"])
+    assert 42.0 in with_top.dwells_used
+    assert with_top.flutter_speed_mps is None or with_top.flutter_speed_mps > 1.02 * u_f

@@ -16,8 +16,12 @@ its interval propagated from the fit (:mod:`analysis.prediction.extrapolate`):
   dwell whose envelope is a forced resonance and the first that is an LCO; without an LCO, the lower bound is the
   highest dwell that is significantly a resonance.
 
-Dwells past the onset (the critical mode's damping below zero by more than 1.28 sd, or an LCO envelope, at that
-dwell and every faster one) are not fitted by the subcritical methods, and are named in the note; such a dwell
+Dwells past the onset (the critical mode's damping below zero by more than 1.28 sd, an LCO envelope, or an
+envelope that is not significantly a resonance, at that dwell and every faster one) are not fitted by the
+subcritical methods, and are named in the note with the reason. The last is the dwell nearest flutter where the
+linear model no longer holds: there the response's amplitude stiffens the plate (the identified frequency and
+damping of the critical mode rise above the linear roots; with the turbulence 10 times weaker they fall back onto
+them, docs/CLEARANCE.md "What limits the accuracy"), which biased every method's crossing upwards; such a dwell
 below a stable one is an outlier of the identification, kept (weighted by its sd) and named. A method without enough dwells says so and names
 the dwells it had; with no crossing it gives ``flutter_speed_mps = None`` and still its lower bound (the 10 %
 quantile of the drawn crossings, or, when fewer than 10 % of them cross, the highest dwell flown whose margin is
@@ -150,15 +154,22 @@ def _arma(ds: Sequence[DwellIdentification], rho: float) -> FlutterPrediction:
                         y, sd, rho, 3, "Jury stability parameter of the AR model", normalise=True)
 
 
-def _past_onset(d: DwellIdentification, crit: ModeTrack | None) -> bool:
+def _past_onset(d: DwellIdentification, crit: ModeTrack | None) -> str | None:
+    """Why the dwell is not a linear resonance (an LCO envelope, an envelope that is not significantly a
+    resonance, the critical mode's damping significantly below zero), or None."""
     env = d.envelope
-    if env is not None and getattr(env, "classification", None) == "lco":
-        return True
+    kind = getattr(env, "classification", None) if env is not None else None
+    if kind == "lco":
+        return "LCO envelope"
+    if kind == "undecided":
+        return "envelope not a significant resonance"
     if crit is None:
-        return False
+        return None
     k = int(np.flatnonzero(crit.speeds_mps == d.speed_mps)[0]) if np.any(crit.speeds_mps == d.speed_mps) else -1
     m = crit.modes[k] if k >= 0 else None
-    return m is not None and m.damping_ratio + Z_ONE_SIDED_90 * m.damping_ratio_sd < 0.0
+    if m is not None and m.damping_ratio + Z_ONE_SIDED_90 * m.damping_ratio_sd < 0.0:
+        return "damping below zero"
+    return None
 
 
 @dataclass(frozen=True)
@@ -240,8 +251,9 @@ def _predict(dwells: Sequence[DwellIdentification], below_mps: float | None, ban
     rho = _density(ds)
     crit_all = critical_track(track_modes(ds), band_hz)
     flagged = [_past_onset(d, crit_all) for d in ds]
-    # past the onset: the flagged dwells from which every faster one is flagged too; a flagged dwell below a
-    # stable one is an outlier of the identification (kept, weighted by its sd), not the onset
+    # past the onset (or nearer it than the linear model holds): the flagged dwells from which every faster one
+    # is flagged too; a flagged dwell below a resonance is an outlier of the identification (kept, weighted by
+    # its sd), not the onset
     k = len(ds)
     while k > 0 and flagged[k - 1]:
         k -= 1
@@ -250,7 +262,8 @@ def _predict(dwells: Sequence[DwellIdentification], below_mps: float | None, ban
     outliers = [d for d, f in zip(sub, flagged) if f]
     notes = []
     if past:
-        notes.append(f"dwells past the onset left out: {_speeds(past)}")
+        why = "; ".join(f"{d.speed_mps:g}: {f}" for d, f in zip(past, flagged[k:]))
+        notes.append(f"dwells past the onset left out: {_speeds(past)} ({why})")
     if outliers:
         notes.append(f"kept although unstable-looking (faster dwells are stable): {_speeds(outliers)}")
     note_past = "; ".join(notes)
