@@ -76,9 +76,10 @@ def _trend_dwells(rng, speeds, u_f, zeta0=0.06, sd=0.004):
 def test_the_fits_interval_covers_a_known_trend_about_90_percent_of_the_time():
     """200 synthetic angles: damping linear in q reaching zero at 44 m/s, sd 0.004 per dwell, dwells 26..38 m/s.
 
-    The weighted quadratic in q alone (:func:`zero_crossing_speed`): measured, its 90 % interval covers U_f in 0.875
-    of them, its one-sided 90 % bound is below U_f in 0.925. The ``damping_extrapolation`` method takes the union
-    with the line's (model-form error): measured 0.985 and 0.985, wider, never narrower."""
+    The weighted quadratic in q alone (:func:`zero_crossing_speed`): measured, its 90 % interval covers U_f in 0.945
+    of them, its one-sided 90 % bound is below U_f in 0.955 (0.875 and 0.925 from the covariance alone, before the
+    bootstrap over dwells widened them where it is wider). The ``damping_extrapolation`` method takes the union
+    with the line's (model-form error): measured 0.990 and 0.990, wider, never narrower."""
     from analysis.prediction.extrapolate import zero_crossing_speed
 
     rng = np.random.default_rng(7)
@@ -220,3 +221,26 @@ def test_dwells_whose_envelope_is_no_longer_a_significant_resonance_are_left_out
                                                        d.modes) for d in dwells], methods=["damping_extrapolation"])
     assert 42.0 in with_top.dwells_used
     assert with_top.flutter_speed_mps is None or with_top.flutter_speed_mps > 1.02 * u_f
+
+
+def test_the_bootstrap_over_dwells_lowers_the_bound_when_the_top_dwells_carry_a_bias_their_sds_do_not_say():
+    """200 synthetic angles: damping linear in q reaching zero at 44 m/s, sd 0.004 per dwell, dwells 20..40 m/s,
+    the two fastest biased upward by 0.006 (1.5 sd: the amplitude-stiffened dwells nearest flutter, whose
+    bootstrap sd does not see it). The quadratic then bends away (its 90 % interval is unbounded in nearly all),
+    and its one-sided 90 % lower bound is below U_f in 0.41 of them from the covariance alone, in 0.55 with the
+    bootstrap over dwells: not the 0.9 of unbiased dwells (the test above), but less often a bound above flutter."""
+    from analysis.prediction.extrapolate import zero_crossing_speed
+
+    rng = np.random.default_rng(3)
+    u_f, n = 44.0, 200
+    speeds = np.arange(20.0, 41.0, 2.0)
+    q = dynamic_pressure_pa(RHO, speeds)
+    bias = np.where(speeds >= 38.0, 0.006, 0.0)
+    below = {0: 0, 1000: 0}
+    for _ in range(n):
+        z = 0.06 * (1.0 - q / dynamic_pressure_pa(RHO, u_f)) + bias + 0.004 * rng.standard_normal(q.size)
+        for n_boot in below:
+            lb = zero_crossing_speed(q, z, np.full(q.size, 0.004), RHO, degree=2, n_boot=n_boot).lower_bound_90_mps
+            below[n_boot] += lb is not None and lb <= u_f
+    print({k: v / n for k, v in below.items()})
+    assert below[1000] >= below[0] + 0.08 * n

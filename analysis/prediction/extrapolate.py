@@ -10,6 +10,16 @@ statement about the wing). The interval propagates the fit:
 ``n_draws`` coefficient vectors drawn from the fit's normal distribution give a distribution of crossing speeds
 (no crossing counts as infinitely far); its 5 and 95 % quantiles are the 90 % interval (None when the 95 %
 quantile is no crossing) and its 10 % quantile the one-sided 90 % lower bound.
+
+The covariance knows the scatter the sds promise, not a systematic error of some dwells (on the ROM's recordings the
+dwells nearest flutter carry an amplitude-stiffened damping, a bias the bootstrap sd of a dwell does not see, and
+their reduced chi-square stayed below 1). So, with ``2 (degree + 1)`` dwells or more, a bootstrap over the dwells
+(``n_boot`` refits of dwells drawn with replacement, each weighted by its sd) gives a second distribution of
+crossings, and the interval and lower bound are the wider of the two: the data's own scatter about the curve, and
+its dependence on single dwells, are in it. Measured on 12 paper-plan recordings of the ROM (4 cases, 3 seeds):
+the Zimmerman-Weissenburger interval's coverage of U_f went from 0.58 to 0.83, its lower bound's from 0.67 to
+0.92 (docs/CLEARANCE.md, "What limits the accuracy"). With fewer dwells a bootstrap over them says little (a
+resample of 4 points is often degenerate) and the covariance alone is used.
 """
 
 from __future__ import annotations
@@ -89,8 +99,29 @@ def _first_crossings(coefs: np.ndarray, x_lo: float, x_hi: float) -> np.ndarray:
     return np.where(at_lo <= 0.0, x_lo, out)
 
 
+def _bootstrap_crossings(xm: np.ndarray, y: np.ndarray, w: np.ndarray, n_boot: int, x_lo: float, x_hi: float,
+                         rng: np.random.Generator) -> np.ndarray:
+    """First crossings (in x) of the weighted fits to ``n_boot`` resamples of the rows (dwells) with replacement.
+
+    ``xm`` (k, degree + 1) is the design matrix, ``w`` (k,) the weights; a resample with fewer distinct dwells
+    than coefficients is drawn again (it cannot be fitted), at most ``2 n_boot`` draws in all."""
+    k, p = xm.shape
+    coefs = []
+    for _ in range(2 * n_boot):
+        idx = rng.integers(k, size=k)
+        if np.unique(idx).size < p:
+            continue
+        xi, wi = xm[idx], w[idx]
+        coefs.append(np.linalg.solve(xi.T @ (xi * wi[:, None]), xi.T @ (wi * y[idx])))
+        if len(coefs) == n_boot:
+            break
+    if not coefs:
+        return np.full(0, np.inf)
+    return _first_crossings(np.array(coefs), x_lo, x_hi)
+
+
 def zero_crossing_speed(q_pa, y, y_sd, air_density_kg_m3: float, degree: int = 2, n_draws: int = 4000,
-                        max_speed_factor: float = 1.5, seed: int = 0) -> ZeroCrossing:
+                        max_speed_factor: float = 1.5, seed: int = 0, n_boot: int = 1000) -> ZeroCrossing:
     """The speed where the weighted polynomial fit of ``y(q)`` reaches zero (module docstring).
 
     Parameters
@@ -100,6 +131,8 @@ def zero_crossing_speed(q_pa, y, y_sd, air_density_kg_m3: float, degree: int = 2
     air_density_kg_m3 : float
         To convert q to speed, U = sqrt(2 q / rho).
     degree : int
+    n_boot : int
+        Refits of the bootstrap over dwells (used with ``k >= 2 (degree + 1)``; 0: the covariance alone).
     """
     q = np.asarray(q_pa, dtype=float)
     yv = np.asarray(y, dtype=float)
@@ -131,6 +164,13 @@ def zero_crossing_speed(q_pa, y, y_sd, air_density_kg_m3: float, degree: int = 2
                       np.inf)
     finite = np.isfinite(speeds)
     lo5, hi95, lo10 = (float(np.quantile(speeds, p, method="inverted_cdf")) for p in (0.05, 0.95, 0.10))
+    if n_boot > 0 and q.size >= 2 * (degree + 1):
+        xb = _bootstrap_crossings(xm, yv, w, n_boot, x_lo, x_hi, rng)
+        if xb.size:
+            sb = np.where(np.isfinite(xb), np.sqrt(2.0 * np.where(np.isfinite(xb), xb, 0.0) * q_max
+                                                   / air_density_kg_m3), np.inf)
+            b5, b95, b10 = (float(np.quantile(sb, p, method="inverted_cdf")) for p in (0.05, 0.95, 0.10))
+            lo5, hi95, lo10 = min(lo5, b5), max(hi95, b95), min(lo10, b10)
     interval = (lo5, hi95) if math.isfinite(hi95) else None
     return ZeroCrossing(nominal if math.isfinite(nominal) else None, interval,
                         lo10 if math.isfinite(lo10) else None, coef, cov, chi2, float(finite.mean()))
