@@ -78,3 +78,45 @@ def test_a_flown_subcritical_campaign_predicts_the_models_flutter_speed(tmp_path
     assert preds["arma_jury"]["flutter_speed_mps"] == pytest.approx(u_f, rel=0.03)
     for p in preds.values():
         assert p["lower_bound_90_mps"] is None or p["lower_bound_90_mps"] <= u_f
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+def test_near_flutter_the_identification_meets_the_linear_root_only_when_the_response_is_small(tmp_path):
+    """The decisive experiment of docs/CLEARANCE.md ("What limits the accuracy"): dwells at 42 and 44 m/s
+    (0.95 and 0.997 U_f; 0 deg, ROM node, seed 4, 30 s), flown with the standard turbulence (0.5 %) and with it
+    ten times weaker, identified the same way and set beside the ROM's linear root at 44 m/s (22.83 Hz, 0.0021).
+
+    About two minutes of CPU: ``pytest -m slow tests/test_prediction_recording.py``. Measured: weak turbulence
+    22.91 Hz, 0.0035 +- 0.0009 (on the root); standard turbulence 24.14 Hz, 0.027 +- 0.004 (the plate's amplitude
+    stiffening: frequency and damping above the root)."""
+    from tunnel_sim.aeroelastic import root_sweep
+    from tunnel_sim.aeroelastic.options.build import build_setup
+    from tunnel_sim.campaign import CampaignOptions, CampaignPlan, run_campaign
+    from tunnel_sim.config import SimConfig, TurbulenceConfig
+
+    from analysis.calibration.io import load_calibration
+    from analysis.inputs.daq_input import load_recordings
+
+    lam = root_sweep(build_setup().model("rom"), np.array([44.0]), 0.0).lam[0]
+    crit = lam[np.argmin(np.abs(np.abs(lam) / (2 * np.pi) - 23.0))]
+    f_root, z_root = abs(crit) / (2 * np.pi), -crit.real / abs(crit)
+    found = {}
+    for name, intensity in (("weak", 0.0005), ("standard", 0.005)):
+        base = SimConfig()
+        cfg = dataclasses.replace(base, tunnel=dataclasses.replace(base.tunnel, turbulence=TurbulenceConfig(
+            intensity=intensity)))
+        plan = CampaignPlan(alphas_deg=(0.0,), speeds_mps=(42.0, 44.0), dwell_s=30.0)
+        res = run_campaign(CampaignOptions(plan=plan, out_dir=tmp_path / name, model="rom", seed=4, theory=False,
+                                           replay=False, config=cfg), log=lambda m: None)
+        assert res.completed
+        (rec,) = [r for r in load_recordings(str(res.recording), None) if r.tunnel is not None]
+        dwells, _ = identify_recording(rec, load_calibration(res.calibration))
+        top = next(d for d in dwells if d.speed_mps == 44.0)
+        found[name] = min(top.modes, key=lambda m: abs(m.frequency_hz - f_root))
+    print({k: (m.frequency_hz, m.damping_ratio, m.damping_ratio_sd) for k, m in found.items()}, f_root, z_root)
+    weak, standard = found["weak"], found["standard"]
+    assert weak.frequency_hz == pytest.approx(f_root, rel=0.01)
+    assert abs(weak.damping_ratio - z_root) < 3.0 * weak.damping_ratio_sd + 0.001
+    assert standard.frequency_hz > f_root * 1.02
+    assert standard.damping_ratio > z_root + 0.01
