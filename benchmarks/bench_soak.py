@@ -6,9 +6,10 @@ Every ``--sample-s`` the resident set size of each is read from ``/proc/<pid>/st
 after a warm-up (``--warmup-s``: imports, the structural model, the first Rerun buffers) a least-squares
 line through the samples gives each process's RSS slope in MiB per minute. At the end the recording's gaps
 (``daq info``: sequence numbers missing per topic) and the monitor's own (its ``--json`` summary) are
-printed, and the file sizes: the live ``.rrd`` against the MCAP.
+printed, and the file sizes: the live ``.rrd`` against the replay of the recording (``daq replay``) and the MCAP.
 
-Targets of the issue: a 30-minute soak with every slope <= 0.5 MiB/min and 0 gaps.
+Targets of the issue: a 30-minute soak with every slope <= 0.5 MiB/min and 0 gaps; the live ``.rrd`` <= 1.2x
+the replay's.
 
 Usage (from the repository root)::
 
@@ -127,8 +128,13 @@ def main() -> int:
     print(f"recording: {info.get('messages')} messages, {gaps} missing (gaps), {malformed} malformed blocks; "
           f"monitor: {mon_gaps} gap notes")
     if mcap.exists() and live.exists():
-        print(f"sizes: MCAP {mcap.stat().st_size / 1e6:.1f} MB, live .rrd {live.stat().st_size / 1e6:.1f} MB "
-              f"(ratio {live.stat().st_size / mcap.stat().st_size:.2f})")
+        from viewer.replay.convert import ReplayOptions, replay_to_rrd
+
+        replayed = work / "soak-replay.rrd"  # the same run replayed from its recording (daq replay)
+        replay_to_rrd(mcap, replayed, ReplayOptions(progress=False))
+        a, b, m = live.stat().st_size, replayed.stat().st_size, mcap.stat().st_size
+        print(f"sizes: MCAP {m / 1e6:.1f} MB, live .rrd {a / 1e6:.1f} MB, its replay {b / 1e6:.1f} MB: "
+              f"live / replay = {a / b:.2f}x, live / MCAP = {a / m:.2f}x")
     print(f"files in {work}")
     return 0
 

@@ -94,3 +94,104 @@ def test_a_saved_live_file_is_compacted_without_losing_a_sample(tmp_path):
     times_ns, values = scalars(rrd_store(path), "/sensors/x")
     np.testing.assert_array_equal(values, v)
     np.testing.assert_array_equal(times_ns, np.round(t * 1e9).astype(np.int64))
+
+
+def test_sequence_bookkeeping_is_exact_and_grows_with_the_gaps_not_the_messages():
+    """A day's duplicates are still recognised, in memory of the gaps (intervals), not of every number seen."""
+    from viewer.replay.log import ReplaySummary, SeenSequences, SeqTracker, TextColumn
+
+    rng = np.random.default_rng(1)
+    seen, truth = SeenSequences(), set()
+    # consecutive numbers with a few gaps, some out of order, some repeated (a file's overlapping segments)
+    seqs = np.arange(200_000)
+    seqs = seqs[~np.isin(seqs, [1000, 1001, 50_000, 123_456])]
+    stream = seqs.tolist()
+    for i in rng.integers(0, len(stream) - 10, 300):
+        stream[i], stream[i + 3] = stream[i + 3], stream[i]
+    stream += rng.choice(seqs, 500).tolist() + [1001, 5, 1001]
+    for s in stream:
+        assert seen.add(int(s)) == (s not in truth)
+        truth.add(int(s))
+    assert len(seen) == 4  # [0, 999], [1001, 49_999], [50_001, 123_455], [123_457, 199_999]
+    assert list(zip(seen.starts, seen.ends)) == [(0, 999), (1001, 49_999), (50_001, 123_455), (123_457, 199_999)]
+    assert seen.add(1000) and list(zip(seen.starts, seen.ends))[0] == (0, 49_999)  # a gap filled joins two
+
+    tracker, summary = SeqTracker(), ReplaySummary(paths=[])
+    log = TextColumn(None, "/events")
+    for s in (0, 1, 2, 2, 5, 3):
+        tracker.accept("vwt/default/sensor/accelerometer", s, 0.0, summary, log)
+    assert summary.duplicates == 1 and summary.gaps == [
+        "gap: 2 message(s) missing on vwt/default/sensor/accelerometer (sequence 3..4)"]
+
+
+def test_the_monitor_writes_its_file_without_a_footer_until_it_is_compacted(tmp_path):
+    """Rerun's file sink keeps a footer entry per chunk in memory until the file closes (the monitor's
+    growth of a MiB or more a minute): the monitor's sinks write none; the compaction at the run's end
+    writes it (``RRF2FOOT`` ends a file with a footer), with every sample kept."""
+    import argparse
+
+    import rerun as rr
+
+    from viewer.cli.monitor import _sinks_factory
+    from viewer.monitor.live import compact_rrd
+
+    path = tmp_path / "live.rrd"
+    args = argparse.Namespace(save=str(path), connect=None)
+    rec = rr.RecordingStream("vwt-test-footer")
+    rec.set_sinks(*_sinks_factory(args, None)(0))
+    t = np.arange(4000) / 2000.0
+    v = np.round(np.sin(2 * np.pi * 25.0 * t) * 100.0) / 128.0
+    for i in range(0, t.size, 200):
+        rr.send_columns("/sensors/x", indexes=[rr.TimeColumn("sim_time", duration=t[i:i + 200])],
+                        columns=rr.Scalars.columns(scalars=v[i:i + 200]), recording=rec)
+    rec.flush()
+    rec.disconnect()
+    assert not path.read_bytes().endswith(b"RRF2FOOT\x01\x00\x00\x00")
+    out = compact_rrd(path)
+    assert out["status"] == "compacted", out
+    assert path.read_bytes()[-12:-4] == b"RRF2FOOT"
+    from test_replay_rrd import rrd_store, scalars
+
+    _, values = scalars(rrd_store(path), "/sensors/x")
+    np.testing.assert_array_equal(values, v)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the monitor's files, read before compaction
+def test_the_saved_file_keeps_one_live_spectrum_per_window_and_the_viewer_every_one(tmp_path):
+    """In real time the monitor takes a spectrum 4 times a second; the saved file keeps one per window of
+    simulated time (each sample in one spectrum), so its size is the replay's whatever the pace of the run;
+    the viewer (here a second file standing in for it) gets every one."""
+    from types import SimpleNamespace
+
+    import rerun as rr
+
+    from viewer.monitor.live import Monitor, MonitorOptions
+    from viewer.replay.layout import LIVE_DOMINANT_HZ, LIVE_SPECTRUM
+
+    saved, viewer = tmp_path / "live.rrd", tmp_path / "viewer.rrd"
+    session = SimpleNamespace(get=lambda *a, **k: None)
+    options = MonitorOptions(spectrum_window_s=4.0, compact_saved=False)
+    monitor = Monitor(session, options,  # type: ignore[arg-type]
+                      sinks=lambda i: [rr.FileSink(str(saved), write_footer=False)],
+                      viewer_sinks=lambda i: [rr.FileSink(str(viewer), write_footer=False)], log=lambda line: None)
+    run = monitor._new_run("default", "r1")
+    fs, block = 2000.0, 500  # 0.25 s blocks: one spectrum per block, as 4 Hz in real time
+    parsed = SimpleNamespace(name="accelerometer")
+    t_all = np.arange(int(20 * fs)) / fs
+    x = (0.5 * np.sin(2 * np.pi * 25.0 * t_all)).astype(np.float32)
+    for i in range(0, x.size, block):
+        m = SimpleNamespace(t0_s=t_all[i], sample_period_s=1.0 / fs)
+        monitor._after_sensor(run, parsed, m, x[i:i + block], None)  # type: ignore[arg-type]
+        monitor._spectrum(run)
+    monitor._finish(run)
+    # 20 s of simulated time: spectra from t = 4 s on (a full window), every 0.25 s: 65; saved one per 4 s
+    assert run.spectra == 65 + 1  # and the final one
+    from test_replay_rrd import rrd_store, rrd_table, scalars
+
+    saved_t = rrd_table(rrd_store(saved), LIVE_SPECTRUM).column("sim_time").cast("int64").to_numpy()
+    np.testing.assert_array_equal(np.sort(saved_t), [int(round((4.0 - 1 / fs + 4 * k) * 1e9)) for k in range(5)])
+    assert run.spectra_saved == 5 + 1 and len(saved_t) == 5  # the final one is at the same time as the last
+    viewer_t = rrd_table(rrd_store(viewer), LIVE_SPECTRUM).column("sim_time").cast("int64").to_numpy()
+    assert len(set(viewer_t) | set(saved_t)) == 65 and not set(viewer_t) & set(saved_t)
+    t_dom, f_dom = scalars(rrd_store(saved), LIVE_DOMINANT_HZ)  # the scalars: every time, in the file
+    assert len(set(t_dom)) == 65 and np.allclose(f_dom, 25.0, atol=0.3)

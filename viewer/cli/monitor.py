@@ -36,15 +36,20 @@ def _memory_limit(text: str) -> str:
     return t.replace(" ", "")
 
 
-def _sinks_factory(args: argparse.Namespace, viewer_url: str | None):
+def _sinks_factory(args: argparse.Namespace, viewer_url: str | None, viewers_only: bool = False):
+    """``sinks(index)``: the Rerun sinks of the ``index``-th run (``viewers_only``: the viewers' alone)."""
     import rerun as rr
 
     from daq.recording.segments import segment_path
 
     def sinks(index: int) -> list:
         out: list[Any] = []
-        if args.save:
-            out.append(rr.FileSink(str(segment_path(Path(args.save), index))))
+        if args.save and not viewers_only:
+            # no footer while the run goes on: Rerun keeps a footer's manifest entry for every chunk in memory
+            # until the file is closed (about 0.4 KB each: measured 14 MiB per 36,000 chunks, 1.7 without), which
+            # grew the monitor by a MiB or more a minute; the footer is written when the run's file is compacted
+            # (rerun rrd optimize, :func:`viewer.monitor.live.compact_rrd`)
+            out.append(rr.FileSink(str(segment_path(Path(args.save), index)), write_footer=False))
         if args.connect:
             out.append(rr.GrpcSink(args.connect))
         if viewer_url:
@@ -96,7 +101,8 @@ def run_monitor(args: argparse.Namespace) -> int:
                           else [DEFAULT_ENDPOINT], config_file=args.zenoh_config, mode=args.zenoh_mode)
     viewer_url = spawn_viewer(args.viewer_port, memory_limit=args.memory_limit) if args.spawn else None
     session = open_session(config)
-    monitor = Monitor(session, options, _sinks_factory(args, viewer_url), save=args.save)
+    monitor = Monitor(session, options, _sinks_factory(args, viewer_url), save=args.save,
+                      viewer_sinks=_sinks_factory(args, viewer_url, viewers_only=True))
     previous = {}
     try:
         monitor.start()

@@ -73,16 +73,25 @@ class Monitor:
         The monitor's OWN session (never the node's).
     options : MonitorOptions
     sinks : callable
-        ``sinks(index) -> list of rerun sinks`` for the ``index``-th run seen (0, 1, ...).
+        ``sinks(index) -> list of rerun sinks`` for the ``index``-th run seen (0, 1, ...): every sink, the
+        ``--save`` file and the viewers.
     save : path or None
         The ``--save`` file of run 0 (for the summary's file names; the sinks write it).
     log : callable
         Where status lines go (default: stderr).
+    viewer_sinks : callable or None
+        ``viewer_sinks(index) -> list of rerun sinks``: the viewers among ``sinks`` (None: none). They get the
+        live spectrum every :attr:`MonitorOptions.spectrum_interval_s`, through a second recording stream of
+        the same recording id; the file keeps one spectrum per ``spectrum_window_s`` of the run (each sample
+        in one), so that the saved file holds what the replay's does plus a few scalars a second, whatever
+        the pace of the run (in real time a spectrum every 0.25 s was a sixth of the file).
     """
 
     def __init__(self, session: zenoh.Session, options: MonitorOptions, sinks: Callable[[int], list],
-                 save: str | Path | None = None, log: Callable[[str], None] | None = None) -> None:
+                 save: str | Path | None = None, log: Callable[[str], None] | None = None,
+                 viewer_sinks: Callable[[int], list] | None = None) -> None:
         self.session, self.options, self.sinks = session, options, sinks
+        self.viewer_sinks = viewer_sinks
         self.save = Path(save) if save else None
         self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.runs: list[MonitorRun] = []
@@ -282,10 +291,15 @@ class Monitor:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{rig}/{run_id}")
         rec.set_sinks(*self.sinks(index))
         rec.send_recording_name(f"{rig}/{run_id} (live)")
+        view_rec = None
+        viewers = self.viewer_sinks(index) if self.viewer_sinks is not None else []
+        if viewers:  # the same recording in the viewer: what only the viewer gets (the 4 Hz spectrum)
+            view_rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{rig}/{run_id}", send_properties=False)
+            view_rec.set_sinks(*viewers)
         summary = ReplaySummary(paths=[], rig=rig, run_id=run_id, exaggeration=float(self.options.exaggeration))
         logger = RunLogger(rec, summary, calibration=self.options.calibration, flush_samples=1 << 30)
         run = MonitorRun(rig=rig, run_id=run_id, index=index, rec=rec, logger=logger, summary=summary,
-                         path=segment_path(self.save, index) if self.save else None)
+                         path=segment_path(self.save, index) if self.save else None, view_rec=view_rec)
         self.runs.append(run)
         self.current[rig] = run
         self.log(f"daq monitor: run {rig}/{run_id}" + (f" -> {run.path}" if run.path else ""))
@@ -407,7 +421,9 @@ class Monitor:
         plate_settled = run.plate is not None or (run.plate_tried and run.plate_thread is None)
         return plate_settled and all(i.name in run.summary.sensor_samples for i in info.instruments)
 
-    def _spectrum(self, run: MonitorRun) -> None:
+    def _spectrum(self, run: MonitorRun, final: bool = False) -> None:
+        """The live spectrum of the accelerometer's last window: to the viewers every time; to every sink
+        (the saved file too) once per window of simulated time, and at the run's end (``final``)."""
         import rerun as rr
 
         from analysis.inputs.recording import AnalysisInputError
@@ -425,10 +441,18 @@ class Monitor:
         except AnalysisInputError:
             return
         # on the timeline at the last sample of the window
-        run.rec.set_time(TIMELINE, duration=np.timedelta64(int(round(run.accel_t_end_s * 1e9)), "ns"))
-        # float32 (the analysis' spectrum of 16-bit samples): 8 B per bin, not 16, in the viewer and the .rrd
-        rr.log(LIVE_SPECTRUM, rr.BarChart(sp.amplitude_v.astype(np.float32),
-                                          abscissa=sp.frequencies_hz.astype(np.float32)), recording=run.rec)
+        t_ns = np.timedelta64(int(round(run.accel_t_end_s * 1e9)), "ns")
+        saved = final or run.accel_t_end_s - run.spectrum_saved_t_s >= self.options.spectrum_window_s * (1 - 1e-9)
+        target = run.rec if saved else run.view_rec
+        if saved:
+            run.spectrum_saved_t_s = run.accel_t_end_s
+            run.spectra_saved += 1
+        run.rec.set_time(TIMELINE, duration=t_ns)
+        if target is not None:
+            target.set_time(TIMELINE, duration=t_ns)
+            # float32 (the analysis' spectrum of 16-bit samples): 8 B per bin, not 16, in the viewer and the .rrd
+            rr.log(LIVE_SPECTRUM, rr.BarChart(sp.amplitude_v.astype(np.float32),
+                                              abscissa=sp.frequencies_hz.astype(np.float32)), recording=target)
         rr.log(LIVE_DOMINANT_HZ, rr.Scalars(sp.dominant_hz), recording=run.rec)
         if sp.lco_amplitude_v is not None:
             rr.log(LIVE_LCO_AMPLITUDE, rr.Scalars(sp.lco_amplitude_v), recording=run.rec)
@@ -442,11 +466,14 @@ class Monitor:
                static=True, recording=run.rec)
 
     def _finish(self, run: MonitorRun) -> None:
-        self._spectrum(run)  # the last window's spectrum, however short the run was in wall time
+        self._spectrum(run, final=True)  # the last window's spectrum, however short the run was in wall time
         self._flush(run, final=True)
         self._recording_doc(run)
         run.rec.flush()
         run.rec.disconnect()
+        if run.view_rec is not None:
+            run.view_rec.flush()
+            run.view_rec.disconnect()
         if run.path is not None and self.options.compact_saved:  # beside the loop: the next run is not held up
             def compact(r: MonitorRun = run) -> None:
                 r.compacted = compact_rrd(r.path) if r.path is not None else None
@@ -481,6 +508,10 @@ def compact_rrd(path: Path, timeout_s: float = 600.0) -> dict[str, Any]:
     chunk carries its schema: about 900 B of overhead, most of the live file (a 3-minute soak: 16,551
     chunks, 38.9 MB; compacted 15.9 MB). The viewer compacts in memory; the file is compacted once the run
     has ended. The original is kept if the ``rerun`` executable is missing or the optimisation fails.
+
+    The monitor writes its files without Rerun's footer (the manifest of every chunk, which the file sink
+    would hold in memory for the whole run: ``FileSink(write_footer=False)``, :mod:`viewer.cli.monitor`);
+    the compacted file has one again. A file left uncompacted is still a valid ``.rrd`` (read from the start).
 
     Returns
     -------

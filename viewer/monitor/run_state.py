@@ -122,6 +122,9 @@ class MonitorRun:
     accel_rate_hz: float | None = None
     accel_t_end_s: float = 0.0
     spectra: int = 0
+    spectra_saved: int = 0  # of which sent to every sink (the saved file): one per window of simulated time
+    spectrum_saved_t_s: float = -np.inf  # the last of those, s of simulated time
+    view_rec: Any = None  # the viewers' own stream of the recording (what the file does not keep), or None
     compacted: dict | None = None  # the saved file's compaction (bytes before, after, status)
     last_spectrum: LiveSpectrum | None = None
     blueprint_key: tuple = ()
@@ -143,7 +146,8 @@ class MonitorRun:
         d.update({"index": self.index, "file": str(self.path) if self.path else None, "joined_at_s": self.joined_at_s,
                   "ended": self.ended, "end_reason": self.end_reason, "mesh_frames_skipped": self.frames_skipped,
                   "mesh_frames_before_plate": self.frames_waiting, "late_messages": self.late_messages,
-                  "latency": self.latency_stats(), "spectra": self.spectra, "compacted": self.compacted,
+                  "latency": self.latency_stats(), "spectra": self.spectra, "spectra_saved": self.spectra_saved,
+                  "compacted": self.compacted,
                   "dominant_hz": self.last_spectrum.dominant_hz if self.last_spectrum else None,
                   "lco_amplitude_v": self.last_spectrum.lco_amplitude_v if self.last_spectrum else None})
         return d

@@ -13,6 +13,7 @@ Only the node-DAQ contract is used here (:mod:`daq.wire`, numpy, rerun): no phys
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -25,8 +26,8 @@ from viewer.replay.layout import (EVENTS, PHYSICAL, SENSOR_PHYSICAL, SENSOR_VOLT
                               sensor_series_label, time_column)
 from daq.recording.validation import invalid_reason
 
-__all__ = ["DEFAULT_EXAGGERATION", "ReplaySummary", "ScalarColumn", "ChannelRows", "TextColumn", "SeqTracker",
-           "TruthBlock", "RunLogger", "physical_values"]
+__all__ = ["DEFAULT_EXAGGERATION", "ReplaySummary", "ScalarColumn", "ChannelRows", "TextColumn", "SeenSequences",
+           "SeqTracker", "TruthBlock", "RunLogger", "physical_values"]
 
 DEFAULT_EXAGGERATION = 5.0
 """Default factor on the out-of-plane deflection of the drawn plate (dimensionless)."""
@@ -282,20 +283,64 @@ class TextColumn:
         self.rows = []
 
 
+class SeenSequences:
+    """The sequence numbers seen on one topic, as sorted disjoint closed intervals ``[first, last]``.
+
+    Exact membership (a duplicate anywhere in the run is recognised) in memory that grows with the number
+    of gaps, not of messages: a run's sequence numbers are consecutive but for its gaps, so a day's run
+    without a gap is one interval (a ``set`` of every number seen grew by about 60 B per message, some
+    9 MiB per hour of a rig's 40 messages per second in a monitor left on).
+    """
+
+    __slots__ = ("starts", "ends")
+
+    def __init__(self) -> None:
+        self.starts: list[int] = []
+        self.ends: list[int] = []
+
+    def __len__(self) -> int:
+        """Number of intervals held."""
+        return len(self.starts)
+
+    def add(self, seq: int) -> bool:
+        """Add ``seq``; returns False if it had been seen already."""
+        starts, ends = self.starts, self.ends
+        if ends and seq == ends[-1] + 1:  # the usual case: the next one
+            ends[-1] = seq
+            return True
+        i = bisect.bisect_right(starts, seq) - 1  # the interval starting at or before seq, if any
+        if i >= 0 and seq <= ends[i]:
+            return False
+        joins_left = i >= 0 and ends[i] == seq - 1
+        joins_right = i + 1 < len(starts) and starts[i + 1] == seq + 1
+        if joins_left and joins_right:
+            ends[i] = ends[i + 1]
+            del starts[i + 1], ends[i + 1]
+        elif joins_left:
+            ends[i] = seq
+        elif joins_right:
+            starts[i + 1] = seq
+        else:
+            starts.insert(i + 1, seq)
+            ends.insert(i + 1, seq)
+        return True
+
+
 class SeqTracker:
     """Per-topic sequence bookkeeping: duplicates (skipped) and gaps (reported)."""
 
     def __init__(self) -> None:
-        self.seen: dict[str, set[int]] = {}
+        self.seen: dict[str, SeenSequences] = {}
         self.last: dict[str, int] = {}
 
     def accept(self, topic: str, seq: int, t_s: float, summary: ReplaySummary, log: TextColumn) -> bool:
         """True for a new message; a duplicate is counted and refused, a jump in sequence logged as a gap."""
-        seen = self.seen.setdefault(topic, set())
-        if seq in seen:
+        seen = self.seen.get(topic)
+        if seen is None:
+            seen = self.seen[topic] = SeenSequences()
+        if not seen.add(seq):
             summary.duplicates += 1
             return False
-        seen.add(seq)
         last = self.last.get(topic)
         if last is not None and seq > last + 1:
             text = f"gap: {seq - last - 1} message(s) missing on {topic} (sequence {last + 1}..{seq - 1})"
