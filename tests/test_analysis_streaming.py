@@ -90,3 +90,40 @@ def test_window_reader_serves_the_samples_the_whole_load_has(sweeps):
         sel = (ch.t_s >= a) & (ch.t_s < b)
         np.testing.assert_array_equal(t, ch.t_s[sel])
         np.testing.assert_array_equal(v, ch.values_v[sel])
+
+
+def test_streamed_analysis_decodes_the_file_once(sweeps, tmp_path):
+    """The samples decoded by the load's one pass are read back from its spill: the file itself is not read
+    again (here it is gone before the dwells are analysed), and the results are the whole load's."""
+    import shutil
+
+    _, long = sweeps
+    copy = tmp_path / long.name  # the same name: the results name their source
+    shutil.copyfile(long, copy)
+    (whole,) = load_recordings(long)
+    (streamed,) = load_recordings(copy, stream=True)
+    copy.unlink()
+    assert [r.to_json() for r in analyse_dwells(streamed, CAL)] == [r.to_json() for r in analyse_dwells(whole, CAL)]
+    assert streamed.accelerometer_v.reader.reads > 0
+
+
+def test_spilled_windows_of_a_file_with_a_malformed_block_and_a_gap_are_the_whole_load_samples(tmp_path):
+    """The spill serves exactly the blocks of the accounting: a short block (kept out) and a lost one (a gap)."""
+    from daq.recording.reader import load_recording, window_reader_for
+    from support.synthetic_mcap import write_recording_mcap
+
+    specs = [DwellSpec(44.0, 0.0, (), 23.0, 27.0, 0.02, 0.05 * H, 0.0, 12.0)]
+    path = write_recording_mcap(synthetic_sweep(np.random.default_rng(5), specs), tmp_path / "r.mcap",
+                                block_values=lambda name, seq, v: v[:140] if (name, seq) == ("accelerometer", 11) else v,
+                                drop=lambda kind, t: kind == "sensor" and 3.0 <= t < 3.1)
+    whole = load_recording(path, include_truth=False).runs[0]
+    lean = load_recording(path, include_truth=False, sensor_values=False)
+    reader = window_reader_for(lean, lean.runs[0], 200)
+    for name in ("accelerometer", "strain"):
+        ch = whole.sensors[name]
+        assert ch.malformed_sequence.size == (name == "accelerometer") and len(ch.gaps) == 1
+        for a, b in ((0.0, 1.0), (0.3, 0.9), (0.95, 7.77), (5.0, 1e9), (-1.0, 0.0)):
+            t, v = reader.read(name, a, b)
+            sel = (ch.t_s >= a) & (ch.t_s < b)
+            np.testing.assert_array_equal(t, ch.t_s[sel])
+            np.testing.assert_array_equal(v, ch.values_v[sel])

@@ -71,6 +71,8 @@ __all__ = [
     "ALL_KINDS",
     "Damage",
     "SensorWindowReader",
+    "SampleSpill",
+    "SpilledWindowReader",
     "window_reader_for",
 ]
 
@@ -161,10 +163,62 @@ def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) ->
     return np.repeat(t0_s, counts) + k * np.repeat(period_s, counts)
 
 
+class SampleSpill:
+    """Sensor samples written aside as they are decoded: an anonymous temporary file of float32.
+
+    :func:`load_recording` without the samples in memory (``sensor_values=False``) appends each accepted
+    block's samples here (they are decoded anyway, to check that they are finite) and records where; a window
+    is then read back with one ``pread`` (:class:`SpilledWindowReader`) instead of decompressing and decoding
+    the file's chunks a second time. On disk: 4 B a sample (an hour of two 2 kHz channels: 58 MB); in
+    memory: nothing but the page cache the kernel may reclaim. The file has no name (``tempfile.TemporaryFile``):
+    it goes when it is closed or the process ends, however it ends.
+    """
+
+    def __init__(self, directory: str | Path | None = None) -> None:
+        import tempfile
+
+        self._file = tempfile.TemporaryFile(dir=directory)
+        self._fd = self._file.fileno()
+        self.samples = 0
+
+    def append(self, values: np.ndarray) -> int:
+        """Write ``values`` (float32, (n,)); returns their offset, samples from the start."""
+        import os
+
+        offset = self.samples
+        data = np.ascontiguousarray(values, dtype=np.float32).tobytes()
+        os.pwrite(self._fd, data, 4 * offset)
+        self.samples += len(data) // 4
+        return offset
+
+    def read(self, offset: int, count: int) -> np.ndarray:
+        """``count`` samples from ``offset`` (samples), float32 (count,)."""
+        import os
+
+        data = os.pread(self._fd, 4 * int(count), 4 * int(offset))
+        if len(data) != 4 * int(count):
+            raise OSError(f"sample spill: {len(data) // 4} of {count} samples at {offset}")
+        return np.frombuffer(data, dtype=np.float32)
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __del__(self) -> None:
+        try:
+            self._file.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
 class _SensorAcc:
-    def __init__(self, keep_values: bool = True) -> None:
+    """One channel's blocks as read: their samples (or, with a ``spill``, where they were written in it)."""
+
+    def __init__(self, keep_values: bool = True, spill: SampleSpill | None = None) -> None:
         self.keep_values = keep_values
+        self.spill = spill
         self.values: list[np.ndarray] = []
+        self.sizes: list[int] = []
+        self.offsets: list[int] = []
         self.t0: list[float] = []
         self.dt: list[float] = []
         self.seq: list[int] = []
@@ -175,8 +229,11 @@ class _SensorAcc:
         why = nonfinite_reason("values", values)
         if why is not None:
             raise McapFileError(why)
-        # without the values, an empty array of the block's length (no memory) stands for it
-        self.values.append(values if self.keep_values else np.broadcast_to(np.float32(0.0), values.shape))
+        if self.keep_values:
+            self.values.append(values)
+        elif self.spill is not None:  # decoded once: the windows are read back from the spill, not the file
+            self.offsets.append(self.spill.append(values))
+        self.sizes.append(values.size)
         self.t0.append(m.t0_s)
         self.dt.append(m.sample_period_s)
         self.seq.append(m.sequence)
@@ -184,18 +241,19 @@ class _SensorAcc:
 
     def lengths(self) -> np.ndarray:
         """Sample count of every block received, shape (n_blocks,)."""
-        return np.array([v.size for v in self.values], dtype=np.int64)
+        return np.array(self.sizes, dtype=np.int64)
 
     def build(self, name: str, topic: str, run_id: str, declared: int | None = None) -> SensorChannel:
         idx = _order(self.seq)
         idx = idx[_forward_only(np.asarray(self.t0)[idx], True, topic)]
         all_seq = np.asarray(self.seq, dtype=np.int64)[idx]
         all_t0 = np.asarray(self.t0)[idx]
-        bad = malformed_blocks([self.values[i].size for i in idx], declared)
+        sizes = self.lengths()
+        bad = malformed_blocks(sizes[idx].tolist(), declared)
         gaps = gaps_in(topic, run_id, all_seq, all_t0)  # a malformed block was received: not a gap
         bad_idx, idx = idx[bad], idx[~bad]
         values = [self.values[i] for i in idx] if self.keep_values else []
-        counts = np.array([self.values[i].size for i in idx], dtype=np.int64)
+        counts = sizes[idx]
         t0 = np.asarray(self.t0)[idx]
         dt = np.asarray(self.dt)[idx] if idx.size else np.asarray(self.dt)[bad_idx][:1]
         seq = np.asarray(self.seq, dtype=np.int64)[idx]
@@ -208,8 +266,9 @@ class _SensorAcc:
             sample_periods_s=dt[: t0.size], gaps=gaps,
             malformed_sequence=np.asarray(self.seq, dtype=np.int64)[bad_idx],
             malformed_t0_s=np.asarray(self.t0, dtype=np.float64)[bad_idx],
-            malformed_samples=np.array([self.values[i].size for i in bad_idx], dtype=np.int64),
-            declared_block_samples=declared)
+            malformed_samples=sizes[bad_idx],
+            declared_block_samples=declared,
+            block_offsets=np.asarray(self.offsets, dtype=np.int64)[idx] if self.spill is not None else None)
 
 
 class _TruthAcc:
@@ -304,9 +363,10 @@ def _unique_in_sequence_order(events: list) -> list:
 class _RunAccumulator:
     """Collects the decoded messages of a recording per (rig, run_id, instance) and builds the runs."""
 
-    def __init__(self, include_truth: bool, sensor_values: bool = True) -> None:
+    def __init__(self, include_truth: bool, sensor_values: bool = True, spill: SampleSpill | None = None) -> None:
         self.include_truth = include_truth
         self.sensor_values = sensor_values
+        self.spill = spill
         self.runs: dict[tuple[str, str, int], Run] = {}
         self.sensors: dict[tuple[str, str, int, str], _SensorAcc] = {}
         self.truths: dict[tuple[str, str, int], _TruthAcc] = {}
@@ -328,7 +388,7 @@ class _RunAccumulator:
             key = (*rk, parsed.name or "")
             acc = self.sensors.get(key)
             if acc is None:
-                acc = self.sensors[key] = _SensorAcc(self.sensor_values)
+                acc = self.sensors[key] = _SensorAcc(self.sensor_values, self.spill)
             acc.add(m)
         elif kind == "truth":
             tacc = self.truths.get(rk)
@@ -413,9 +473,11 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         Decode the truth channel (skip it to load faster when only the instruments matter).
     sensor_values : bool
         Keep the sensor samples. False keeps only each channel's block accounting (sequence, ``block_t0_s``,
-        ``block_samples``, periods, gaps, malformed blocks; ``t_s`` and ``values_v`` empty): memory that
-        does not grow with the samples, for a reader that then reads windows of samples on demand
-        (:class:`SensorWindowReader`).
+        ``block_samples``, periods, gaps, malformed blocks; ``t_s`` and ``values_v`` empty) in memory, and
+        writes the samples, as they are decoded, to a temporary file (``McapRecording.spill``, a
+        :class:`SampleSpill`; 4 B a sample on disk, deleted when the recording is): memory that does not grow
+        with the samples, for a reader that then reads windows of samples on demand (:func:`window_reader_for`)
+        without decoding the file a second time.
 
     Returns
     -------
@@ -432,12 +494,19 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         (a McapFileError) The file was written with a newer wire schema than this reader's.
     """
     paths = _recording_paths(path, segments)
-    acc = _RunAccumulator(include_truth, sensor_values)
+    spill = None if sensor_values else SampleSpill()
+    acc = _RunAccumulator(include_truth, sensor_values, spill)
     metadata: list[tuple[str, dict[str, str]]] = []
     damage: list[Damage] = []
-    for p in paths:
-        _load_file(p, acc, metadata, damage)
-    return McapRecording(paths=paths, runs=acc.build(), metadata=metadata, damage=damage)
+    try:
+        for p in paths:
+            _load_file(p, acc, metadata, damage)
+        runs = acc.build()
+    except BaseException:
+        if spill is not None:
+            spill.close()
+        raise
+    return McapRecording(paths=paths, runs=runs, metadata=metadata, damage=damage, spill=spill)
 
 
 # ---------------------------------------------------------------------------------------- windows by time
@@ -561,12 +630,57 @@ class SensorWindowReader:
         return t[i0:i1], v[i0:i1]
 
 
-def window_reader_for(recording: Any, run: Any, declared_block_samples: int | None) -> SensorWindowReader | None:
+class SpilledWindowReader:
+    """Windows of the sensor samples of one run loaded without them (``load_recording(..., sensor_values=False)``),
+    read back from the recording's :class:`SampleSpill`: the blocks of the run's accounting (the very blocks,
+    filtered as :func:`load_recording` filters them, whose samples a full load holds) that overlap the
+    window, with their times rebuilt as the full load rebuilds them. No chunk is decompressed or decoded again.
+
+    Parameters
+    ----------
+    spill : SampleSpill
+    run : Run
+        The run (its channels' ``block_offsets`` point into ``spill``).
+    """
+
+    def __init__(self, spill: SampleSpill, run: Any) -> None:
+        self.spill, self.run = spill, run
+        self.rig, self.run_id = run.rig, run.run_id
+        self.reads = 0
+
+    def read(self, channel: str, start_s: float, end_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The samples of ``channel`` with ``start_s <= t < end_s``: ``t_s`` (n,) float64 s, ``values_v``
+        (n,) float32, as :meth:`SensorWindowReader.read`."""
+        ch = self.run.sensors.get(channel)
+        self.reads += 1
+        if ch is None or ch.block_offsets is None or not ch.block_t0_s.size:
+            return np.zeros(0), np.zeros(0, np.float32)
+        t0, counts, dt, off = ch.block_t0_s, ch.block_samples, ch.sample_periods_s, ch.block_offsets
+        hi = int(np.searchsorted(t0, end_s, side="left"))  # t0 increases (blocks going back are left out)
+        sel = np.flatnonzero(t0[:hi] + counts[:hi] * dt[:hi] > start_s)
+        if not sel.size:
+            return np.zeros(0), np.zeros(0, np.float32)
+        o, n = off[sel], counts[sel]
+        if np.all(o[1:] == o[:-1] + n[:-1]):  # the usual case: the blocks' samples are consecutive in the spill
+            v = self.spill.read(int(o[0]), int(n.sum()))
+        else:
+            v = np.concatenate([self.spill.read(int(a), int(b)) for a, b in zip(o, n)])
+        t = _sample_times(t0[sel], dt[sel], n)
+        i0, i1 = np.searchsorted(t, [start_s, end_s], side="left")
+        return t[i0:i1], v[i0:i1]
+
+
+def window_reader_for(recording: Any, run: Any, declared_block_samples: int | None
+                      ) -> SpilledWindowReader | SensorWindowReader | None:
     """A window reader for ``run`` of a loaded :class:`McapRecording`, or None when it cannot be used.
 
-    It can when the recording is one file whose summary and chunk index are intact, with messages in
+    A recording loaded without its samples has them in its spill: a :class:`SpilledWindowReader`, for any
+    recording (segments, restarted runs, a scanned file alike). Otherwise a :class:`SensorWindowReader` of
+    the file, when the recording is one file whose summary and chunk index are intact, with messages in
     chunks, and no run restarted within it (one instance per run id).
     """
+    if getattr(recording, "spill", None) is not None:
+        return SpilledWindowReader(recording.spill, run)
     if len(recording.paths) != 1 or getattr(run, "instance", 0) != 0:
         return None
     if any(getattr(r, "instance", 0) != 0 for r in recording.runs):
