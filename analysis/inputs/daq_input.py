@@ -118,9 +118,9 @@ def recording_from_run(run: Any, source: str = "", damage: Any = (), window_read
         Name for reports (file and run id).
     damage : iterable of daq.recording.mcapfile.Damage
         What the reader skipped: with the run's gaps, it gives the recording's ``damaged_s``.
-    window_reader : daq.recording.reader.SensorWindowReader, optional
+    window_reader : daq.recording.reader.SpilledWindowReader or SensorWindowReader, optional
         When given (the run was loaded without its samples), the channels are
-        :class:`analysis.inputs.streamed.StreamedSignal` objects reading their windows from the file.
+        :class:`analysis.inputs.streamed.StreamedSignal` objects reading their windows from it.
 
     Returns
     -------
@@ -178,8 +178,9 @@ def load_recordings(path: str | Path, rig: str | None = None, warn: Any = None, 
     ``stream``: load the tunnel state, the events and each channel's block accounting only, and give each
     run channels that read their samples window by window from the file
     (:class:`analysis.inputs.streamed.StreamedSignal`): for the per-dwell analyses, whose memory is then
-    one dwell's samples whatever the recording's length. A file that cannot be read by windows (several
-    segments, a damaged summary, a restarted run) is loaded whole instead.
+    one dwell's samples whatever the recording's length. The file is decoded once: the samples are spilled
+    to a temporary file as they are decoded (:class:`daq.recording.reader.SampleSpill`) and each window is
+    read back from it.
 
     Raises
     ------

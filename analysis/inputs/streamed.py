@@ -2,11 +2,12 @@
 
 :class:`StreamedSignal` stands where a :class:`~analysis.inputs.recording.Signal` of the whole channel would:
 the per-dwell analysis only ever asks a channel for ``between(start_s, end_s)`` (a dwell with its
-integration margin, a wind-off stretch), and each such call reads that window from the file
-(:class:`daq.recording.reader.SensorWindowReader`), reduces to a plain :class:`Signal` of float64 values
-(the processing's precision; the file's float32 samples are exact in it) and is dropped after use; the last
+integration margin, a wind-off stretch), and each such call reads that window from the samples the load
+spilled to a temporary file as it decoded them (:class:`daq.recording.reader.SpilledWindowReader`), reduces
+to a plain :class:`Signal` of float64 values (the processing's precision; the file's float32 samples are
+exact in it) and is dropped after use; the last
 few windows are kept, since a dwell's window is asked for more than once. The peak memory is then a dwell's
-samples and a few decompressed chunks, independent of the recording's length.
+samples, independent of the recording's length.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ class StreamedSignal:
 
     Parameters
     ----------
-    reader : daq.recording.reader.SensorWindowReader
+    reader : daq.recording.reader.SpilledWindowReader or daq.recording.reader.SensorWindowReader
         Reads ``(t_s, values_v)`` of a channel over a window.
     channel : str
         Channel name in the recording (``accelerometer``, ``strain``).
