@@ -63,20 +63,22 @@ def write_campaign(minutes: float, out: Path) -> tuple[Path, Path]:
     return path, cal
 
 
-def run_child(argv: list[str]) -> tuple[float, float, int, str]:
-    """Wall time (s), peak RSS (MB) of a child process, its exit status and its stdout.
+def run_child(argv: list[str]) -> tuple[float, float, float, int, str]:
+    """Wall time (s), CPU time (user + system, s), peak RSS (MB) of a child process, its exit status and its
+    stdout.
 
-    The peak is the child's own ``ru_maxrss`` as GNU time reports it (``/usr/bin/time -f %M``, KiB).
+    The peak is the child's own ``ru_maxrss`` as GNU time reports it (``/usr/bin/time -f %M``, KiB). The CPU
+    time is the child's own too: on a machine shared with other work the wall time is longer, not the CPU time.
     """
     with tempfile.NamedTemporaryFile("r", suffix=".rss") as rss:
         t = time.perf_counter()
-        proc = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, *argv], capture_output=True, text=True,
-                              env={**os.environ, "PYTHONPATH": os.getcwd()})
+        proc = subprocess.run(["/usr/bin/time", "-f", "%M %U %S", "-o", rss.name, *argv], capture_output=True,
+                              text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
         wall = time.perf_counter() - t
-        peak_kb = float(Path(rss.name).read_text().strip().splitlines()[-1])
+        peak_kb, user_s, sys_s = (float(x) for x in Path(rss.name).read_text().strip().splitlines()[-1].split())
     if proc.returncode != 0:
         sys.stderr.write(proc.stderr)
-    return wall, peak_kb / 1024.0, proc.returncode, proc.stdout
+    return wall, user_s + sys_s, peak_kb / 1024.0, proc.returncode, proc.stdout
 
 
 def main() -> int:
@@ -94,16 +96,18 @@ def main() -> int:
             t = time.perf_counter()
             path, cal = write_campaign(minutes, path)
             print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t:.1f} s", flush=True)
-        wall, peak, code, out = run_child([sys.executable, "-m", "analysis.cli", "lco", str(path), "--calibration",
+        wall, cpu, peak, code, out = run_child([sys.executable, "-m", "analysis.cli", "lco", str(path), "--calibration",
                                            str(cal), "--json"])
         doc = json.loads(out) if code == 0 else {"dwells": [], "skipped_dwells": []}
-        rows.append((minutes, wall, peak, code, len(doc["dwells"]), len(doc["skipped_dwells"])))
-    print(f"{'recording':>10} {'wall s':>8} {'peak RSS MB':>12} {'status':>7} {'dwells':>7} {'skipped':>8}")
-    for minutes, wall, peak, code, n, k in rows:
-        print(f"{minutes:8.0f} m {wall:8.2f} {peak:12.0f} {code:7d} {n:7d} {k:8d}")
+        rows.append((minutes, wall, cpu, peak, code, len(doc["dwells"]), len(doc["skipped_dwells"])))
+    print(f"{'recording':>10} {'wall s':>8} {'CPU s':>7} {'peak RSS MB':>12} {'status':>7} {'dwells':>7} {'skipped':>8}")
+    for minutes, wall, cpu, peak, code, n, k in rows:
+        print(f"{minutes:8.0f} m {wall:8.2f} {cpu:7.2f} {peak:12.0f} {code:7d} {n:7d} {k:8d}")
     if len(rows) >= 2:
-        (m0, w0, p0, *_), (m1, w1, p1, *_) = rows[0], rows[-1]
-        print(f"ratios {m1:g} min / {m0:g} min: length {m1 / m0:.2f}x, wall {w1 / w0:.2f}x, peak RSS {p1 / p0:.2f}x")
+        (m0, w0, c0, p0, *_), (m1, w1, c1, p1, *_) = rows[0], rows[-1]
+        print(f"ratios {m1:g} min / {m0:g} min: length {m1 / m0:.2f}x, wall {w1 / w0:.2f}x, CPU {c1 / c0:.2f}x, "
+              f"peak RSS {p1 / p0:.2f}x")
+    print(f"load average (1, 5, 15 min) at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"recordings in {work}")
     return 0
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import mmap
 import warnings
+from array import array
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Iterable
@@ -217,11 +218,12 @@ class _SensorAcc:
         self.keep_values = keep_values
         self.spill = spill
         self.values: list[np.ndarray] = []
-        self.sizes: list[int] = []
-        self.offsets: list[int] = []
-        self.t0: list[float] = []
-        self.dt: list[float] = []
-        self.seq: list[int] = []
+        # typed arrays, not lists of Python numbers: 8 B a block each, not 32 (an hour's 72,000 blocks)
+        self.sizes = array("q")
+        self.offsets = array("q")
+        self.t0 = array("d")
+        self.dt = array("d")
+        self.seq = array("q")
         self.last = None
 
     def add(self, m) -> None:
@@ -319,16 +321,18 @@ class _TruthAcc:
 
 
 class _StateAcc:
+    _FIELDS = 11
+
     def __init__(self) -> None:
-        self.rows: list[tuple] = []
+        self.rows = array("d")  # the rows' 11 numbers each, flat: 88 B a row (a list of tuples took ~400)
 
     def add(self, m) -> None:
-        self.rows.append((m.sequence, m.t_s, m.speed_set_mps, m.speed_mps, m.alpha_deg, m.air_density_kg_m3,
+        self.rows.extend((m.sequence, m.t_s, m.speed_set_mps, m.speed_mps, m.alpha_deg, m.air_density_kg_m3,
                           m.turbulence_intensity, m.turbulence_length_scale_m, m.run_state, m.segment_id,
                           float(m.estop_latched)))
 
     def build(self, topic: str, run_id: str) -> StateChannel:
-        a = np.array(self.rows, dtype=np.float64)
+        a = np.frombuffer(self.rows, dtype=np.float64).reshape(-1, self._FIELDS).copy()
         seq = a[:, 0].astype(np.int64)
         idx = _order(seq.tolist())
         idx = idx[_forward_only(a[idx, 1], False, topic)]
