@@ -88,9 +88,11 @@ def main() -> int:
                                           "--connect", ep_rec, "--connect", ep_mon, "--wait-subscriber", "60"],
                                          stdout=logs["node"], stderr=subprocess.STDOUT, env=env)
         samples: dict[str, list[tuple[float, float]]] = {name: [] for name in procs}
+        load: list[float] = []  # the machine's 1-minute load average at each sample (it may be shared)
         t0 = time.monotonic()
         while procs["node"].poll() is None and time.monotonic() - t0 < duration_s + 120:
             now = time.monotonic() - t0
+            load.append(os.getloadavg()[0])
             for name, p in procs.items():
                 r = rss_mib(p.pid)
                 if r is not None:
@@ -107,7 +109,8 @@ def main() -> int:
                 p.wait()
         for f in logs.values():
             f.close()
-    print(f"soak: {args.minutes:g} min of wall time, node exit {node_code}, recorder exit {rec_code}")
+    print(f"soak: {args.minutes:g} min of wall time, node exit {node_code}, recorder exit {rec_code}; load average "
+          f"(1 min) over the soak: mean {np.mean(load):.2f}, max {np.max(load):.2f} on {os.cpu_count()} cores")
     print(f"{'process':<10} {'RSS start MiB':>14} {'RSS end MiB':>12} {'slope MiB/min':>14} {'samples':>8}")
     for name, rows in samples.items():
         a = np.array(rows) if rows else np.zeros((0, 2))
