@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -30,10 +30,12 @@ from analysis.processing.onset import OnsetEstimate, SubcriticalEstimate, flutte
 from analysis.inputs.aero_options import describe_aero_options
 from analysis.inputs.recording import AnalysisInputError, Recording
 from analysis.processing.segmentation import Dwell, SkippedDwell, find_dwells, find_wind_off, missing_set_points
-from analysis.prediction.identify import DwellIdentification
-from analysis.prediction.predict import AnglePrediction, predict_angle
 from analysis.processing.spectra import dominant_peak
 from analysis.report.theory import TheoryData
+
+if TYPE_CHECKING:  # the prediction (and scipy.signal's import, a third of a second) only when it is asked for
+    from analysis.prediction.identify import DwellIdentification
+    from analysis.prediction.predict import AnglePrediction
 
 __all__ = [
     "AnalysisSettings",
@@ -516,6 +518,8 @@ def analyse_flutter(
         if identified is not None:
             mine = [d for d in identified if abs(d.alpha_deg - alpha) < settings.alpha_tolerance_deg]
             if mine:
+                from analysis.prediction.predict import predict_angle
+
                 pred = predict_angle(mine, band_hz=settings.critical_band_hz)
         out.append(AngleResult(alpha, onset, sub, tuple(damping), tuple(group), pred))
     return out
