@@ -165,10 +165,10 @@ def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) ->
 
 
 class SampleSpill:
-    """Sensor samples written aside as they are decoded: an anonymous temporary file of float32.
+    """One channel's sensor samples written aside as they are decoded: an anonymous temporary file of float32.
 
-    :func:`load_recording` without the samples in memory (``sensor_values=False``) appends each accepted
-    block's samples here (they are decoded anyway, to check that they are finite) and records where; a window
+    :func:`load_recording` without the samples in memory (``sensor_values=False``) appends each
+    block's samples to its channel's spill (they are decoded anyway, to check that they are finite) and records where; a window
     is then read back with one ``pread`` (:class:`SpilledWindowReader`) instead of decompressing and decoding
     the file's chunks a second time. On disk: 4 B a sample (an hour of two 2 kHz channels: 58 MB); in
     memory: nothing but the page cache the kernel may reclaim. The file has no name (``tempfile.TemporaryFile``):
@@ -214,9 +214,12 @@ class SampleSpill:
 class _SensorAcc:
     """One channel's blocks as read: their samples (or, with a ``spill``, where they were written in it)."""
 
-    def __init__(self, keep_values: bool = True, spill: SampleSpill | None = None) -> None:
+    def __init__(self, keep_values: bool = True, spills: list[SampleSpill] | None = None) -> None:
         self.keep_values = keep_values
-        self.spill = spill
+        self.spill = None
+        if not keep_values and spills is not None:  # the channel's own: a window is then one read
+            self.spill = SampleSpill()
+            spills.append(self.spill)
         self.values: list[np.ndarray] = []
         # typed arrays, not lists of Python numbers: 8 B a block each, not 32 (an hour's 72,000 blocks)
         self.sizes = array("q")
@@ -270,7 +273,8 @@ class _SensorAcc:
             malformed_t0_s=np.asarray(self.t0, dtype=np.float64)[bad_idx],
             malformed_samples=sizes[bad_idx],
             declared_block_samples=declared,
-            block_offsets=np.asarray(self.offsets, dtype=np.int64)[idx] if self.spill is not None else None)
+            block_offsets=np.asarray(self.offsets, dtype=np.int64)[idx] if self.spill is not None else None,
+            spill=self.spill)
 
 
 class _TruthAcc:
@@ -367,10 +371,11 @@ def _unique_in_sequence_order(events: list) -> list:
 class _RunAccumulator:
     """Collects the decoded messages of a recording per (rig, run_id, instance) and builds the runs."""
 
-    def __init__(self, include_truth: bool, sensor_values: bool = True, spill: SampleSpill | None = None) -> None:
+    def __init__(self, include_truth: bool, sensor_values: bool = True, spills: list[SampleSpill] | None = None
+                 ) -> None:
         self.include_truth = include_truth
         self.sensor_values = sensor_values
-        self.spill = spill
+        self.spills = spills
         self.runs: dict[tuple[str, str, int], Run] = {}
         self.sensors: dict[tuple[str, str, int, str], _SensorAcc] = {}
         self.truths: dict[tuple[str, str, int], _TruthAcc] = {}
@@ -392,7 +397,7 @@ class _RunAccumulator:
             key = (*rk, parsed.name or "")
             acc = self.sensors.get(key)
             if acc is None:
-                acc = self.sensors[key] = _SensorAcc(self.sensor_values, self.spill)
+                acc = self.sensors[key] = _SensorAcc(self.sensor_values, self.spills)
             acc.add(m)
         elif kind == "truth":
             tacc = self.truths.get(rk)
@@ -478,8 +483,8 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
     sensor_values : bool
         Keep the sensor samples. False keeps only each channel's block accounting (sequence, ``block_t0_s``,
         ``block_samples``, periods, gaps, malformed blocks; ``t_s`` and ``values_v`` empty) in memory, and
-        writes the samples, as they are decoded, to a temporary file (``McapRecording.spill``, a
-        :class:`SampleSpill`; 4 B a sample on disk, deleted when the recording is): memory that does not grow
+        writes the samples, as they are decoded, to a temporary file per channel (``SensorChannel.spill``, a
+        :class:`SampleSpill`; 4 B a sample on disk, deleted with the recording): memory that does not grow
         with the samples, for a reader that then reads windows of samples on demand (:func:`window_reader_for`)
         without decoding the file a second time.
 
@@ -498,8 +503,8 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
         (a McapFileError) The file was written with a newer wire schema than this reader's.
     """
     paths = _recording_paths(path, segments)
-    spill = None if sensor_values else SampleSpill()
-    acc = _RunAccumulator(include_truth, sensor_values, spill)
+    spills: list[SampleSpill] | None = None if sensor_values else []
+    acc = _RunAccumulator(include_truth, sensor_values, spills)
     metadata: list[tuple[str, dict[str, str]]] = []
     damage: list[Damage] = []
     try:
@@ -507,10 +512,10 @@ def load_recording(path: str | Path | Iterable[str | Path], segments: bool = Tru
             _load_file(p, acc, metadata, damage)
         runs = acc.build()
     except BaseException:
-        if spill is not None:
+        for spill in spills or ():
             spill.close()
         raise
-    return McapRecording(paths=paths, runs=runs, metadata=metadata, damage=damage, spill=spill)
+    return McapRecording(paths=paths, runs=runs, metadata=metadata, damage=damage, spill=spills)
 
 
 # ---------------------------------------------------------------------------------------- windows by time
@@ -636,19 +641,18 @@ class SensorWindowReader:
 
 class SpilledWindowReader:
     """Windows of the sensor samples of one run loaded without them (``load_recording(..., sensor_values=False)``),
-    read back from the recording's :class:`SampleSpill`: the blocks of the run's accounting (the very blocks,
+    read back from each channel's :class:`SampleSpill`: the blocks of the run's accounting (the very blocks,
     filtered as :func:`load_recording` filters them, whose samples a full load holds) that overlap the
     window, with their times rebuilt as the full load rebuilds them. No chunk is decompressed or decoded again.
 
     Parameters
     ----------
-    spill : SampleSpill
     run : Run
-        The run (its channels' ``block_offsets`` point into ``spill``).
+        The run (its channels' ``block_offsets`` point into their ``spill``).
     """
 
-    def __init__(self, spill: SampleSpill, run: Any) -> None:
-        self.spill, self.run = spill, run
+    def __init__(self, run: Any) -> None:
+        self.run = run
         self.rig, self.run_id = run.rig, run.run_id
         self.reads = 0
 
@@ -657,7 +661,7 @@ class SpilledWindowReader:
         (n,) float32, as :meth:`SensorWindowReader.read`."""
         ch = self.run.sensors.get(channel)
         self.reads += 1
-        if ch is None or ch.block_offsets is None or not ch.block_t0_s.size:
+        if ch is None or ch.spill is None or ch.block_offsets is None or not ch.block_t0_s.size:
             return np.zeros(0), np.zeros(0, np.float32)
         t0, counts, dt, off = ch.block_t0_s, ch.block_samples, ch.sample_periods_s, ch.block_offsets
         hi = int(np.searchsorted(t0, end_s, side="left"))  # t0 increases (blocks going back are left out)
@@ -666,9 +670,9 @@ class SpilledWindowReader:
             return np.zeros(0), np.zeros(0, np.float32)
         o, n = off[sel], counts[sel]
         if np.all(o[1:] == o[:-1] + n[:-1]):  # the usual case: the blocks' samples are consecutive in the spill
-            v = self.spill.read(int(o[0]), int(n.sum()))
+            v = ch.spill.read(int(o[0]), int(n.sum()))
         else:
-            v = np.concatenate([self.spill.read(int(a), int(b)) for a, b in zip(o, n)])
+            v = np.concatenate([ch.spill.read(int(a), int(b)) for a, b in zip(o, n)])
         t = _sample_times(t0[sel], dt[sel], n)
         i0, i1 = np.searchsorted(t, [start_s, end_s], side="left")
         return t[i0:i1], v[i0:i1]
@@ -684,7 +688,7 @@ def window_reader_for(recording: Any, run: Any, declared_block_samples: int | No
     chunks, and no run restarted within it (one instance per run id).
     """
     if getattr(recording, "spill", None) is not None:
-        return SpilledWindowReader(recording.spill, run)
+        return SpilledWindowReader(run)
     if len(recording.paths) != 1 or getattr(run, "instance", 0) != 0:
         return None
     if any(getattr(r, "instance", 0) != 0 for r in recording.runs):

@@ -48,7 +48,9 @@ class SensorChannel:
         The run's declared block size, samples.
     block_offsets : ndarray (n_blocks,) or None
         Loaded without the samples (``load_recording(..., sensor_values=False)``): where each block's samples
-        are in the recording's :class:`daq.recording.reader.SampleSpill`, samples from its start.
+        are in ``spill``, samples from its start.
+    spill : daq.recording.reader.SampleSpill or None
+        The channel's samples, written aside as they were decoded (loaded without the samples).
     """
 
     name: str
@@ -70,6 +72,7 @@ class SensorChannel:
     malformed_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     declared_block_samples: int | None = None
     block_offsets: np.ndarray | None = None
+    spill: Any = None
 
     @property
     def malformed_spans_s(self) -> list[tuple[float, float]]:
@@ -196,7 +199,7 @@ class McapRecording:
     runs: list[Run]
     metadata: list[tuple[str, dict[str, str]]]
     damage: list[Damage] = field(default_factory=list)
-    spill: Any = None  # loaded without the samples: the file they were spilled to (daq.recording.reader.SampleSpill)
+    spill: Any = None  # loaded without the samples: the channels' spills (list of daq.recording.reader.SampleSpill)
 
     def run(self, run_id: str | None = None, rig: str | None = None, instance: int | None = None) -> Run:
         """The run ``run_id`` (or the only run, optionally of one ``rig``); ValueError if ambiguous/absent.
