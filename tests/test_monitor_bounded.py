@@ -195,3 +195,31 @@ def test_the_saved_file_keeps_one_live_spectrum_per_window_and_the_viewer_every_
     assert len(set(viewer_t) | set(saved_t)) == 65 and not set(viewer_t) & set(saved_t)
     t_dom, f_dom = scalars(rrd_store(saved), LIVE_DOMINANT_HZ)  # the scalars: every time, in the file
     assert len(set(t_dom)) == 65 and np.allclose(f_dom, 25.0, atol=0.3)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_a_finished_run_keeps_its_summary_not_its_buffers(tmp_path):
+    """A day of node restarts is a day of runs: each finished one keeps its statistics, not its buffers."""
+    from types import SimpleNamespace
+
+    import rerun as rr
+
+    from viewer.monitor.live import Monitor, MonitorOptions
+
+    session = SimpleNamespace(get=lambda *a, **k: None)
+    monitor = Monitor(session, MonitorOptions(compact_saved=False),  # type: ignore[arg-type]
+                      sinks=lambda i: [rr.FileSink(str(tmp_path / f"r{i}.rrd"), write_footer=False)],
+                      log=lambda line: None)
+    run = monitor._new_run("default", "r1")
+    run.latency_s.extend(np.linspace(0.001, 0.1, 20_000).tolist())
+    run.latency_max_s = 0.5
+    parsed = SimpleNamespace(name="accelerometer")
+    for k in range(40):
+        m = SimpleNamespace(t0_s=k * 0.1, sample_period_s=0.0005)
+        monitor._after_sensor(run, parsed, m, np.zeros(200, np.float32), None)  # type: ignore[arg-type]
+    before = run.latency_stats()
+    assert len(run.accel) > 0
+    monitor._finish(run)
+    assert run.latency_stats() == before and before["max_s"] == 0.5
+    assert len(run.latency_s) <= 1 and not run.accel and run.plate is None
+    assert run.as_dict()["latency"] == before

@@ -484,6 +484,7 @@ class Monitor:
         self._closed.add((run.rig, run.run_id))
         if self.current.get(run.rig) is run:
             del self.current[run.rig]
+        run.release()
 
     def stop(self) -> list[MonitorRun]:
         """Handle what is left, finish every run (flush, close its sinks), undeclare; returns the runs."""

@@ -133,8 +133,23 @@ class MonitorRun:
     path: Path | None = None
     created_monotonic: float = field(default_factory=time.monotonic)
 
+    final_latency: dict[str, float | None] | None = None  # the finished run's latency_stats (its latencies released)
+
+    def release(self) -> None:
+        """A finished run keeps its summary, not its buffers: the latencies (their statistics kept), the
+        spectrum's window, the plate, what was waiting to be sent. A monitor left on for a day of runs (each
+        node restart is one) then holds a few kilobytes per run, not the ~1 MB of its buffers."""
+        self.final_latency = self.latency_stats()
+        self.latency_s = deque(maxlen=1)
+        self.accel.clear()
+        self.plate = self.plate_result = None
+        self.pending_frames.clear()
+        self.pending_publish_ns.clear()
+
     def latency_stats(self) -> dict[str, float | None]:
         """Median, 95th percentile and maximum latency (publication -> log call) of the sensor blocks, s."""
+        if self.final_latency is not None:
+            return self.final_latency
         if not self.latency_s:
             return {"median_s": None, "p95_s": None, "max_s": None}
         a = np.asarray(self.latency_s)
