@@ -127,3 +127,14 @@ def test_spilled_windows_of_a_file_with_a_malformed_block_and_a_gap_are_the_whol
             sel = (ch.t_s >= a) & (ch.t_s < b)
             np.testing.assert_array_equal(t, ch.t_s[sel])
             np.testing.assert_array_equal(v, ch.values_v[sel])
+
+
+def test_no_room_for_the_samples_temporary_file_is_a_classed_error_naming_it(sweeps, tmp_path, monkeypatch):
+    import tempfile
+
+    from analysis.inputs.recording import AnalysisInputError
+
+    short, _ = sweeps
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "gone"))
+    with pytest.raises(AnalysisInputError, match="cannot write the samples' temporary file .*set TMPDIR"):
+        load_recordings(short, stream=True)

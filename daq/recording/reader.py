@@ -164,6 +164,13 @@ def _sample_times(t0_s: np.ndarray, period_s: np.ndarray, counts: np.ndarray) ->
     return np.repeat(t0_s, counts) + k * np.repeat(period_s, counts)
 
 
+def _spill_error(exc: OSError) -> OSError:
+    import tempfile
+
+    return OSError(exc.errno, f"cannot write the samples' temporary file in {tempfile.gettempdir()} "
+                              f"({exc.strerror or exc}): set TMPDIR to a directory with room")
+
+
 class SampleSpill:
     """One channel's sensor samples written aside as they are decoded: an anonymous temporary file of float32.
 
@@ -178,7 +185,10 @@ class SampleSpill:
     def __init__(self, directory: str | Path | None = None) -> None:
         import tempfile
 
-        self._file = tempfile.TemporaryFile(dir=directory)
+        try:
+            self._file = tempfile.TemporaryFile(dir=directory)
+        except OSError as exc:
+            raise _spill_error(exc) from None
         self._fd = self._file.fileno()
         self.samples = 0
 
@@ -188,7 +198,11 @@ class SampleSpill:
 
         offset = self.samples
         data = np.ascontiguousarray(values, dtype=np.float32).tobytes()
-        os.pwrite(self._fd, data, 4 * offset)
+        try:
+            if os.pwrite(self._fd, data, 4 * offset) != len(data):
+                raise OSError(28, "short write")
+        except OSError as exc:  # a full disk
+            raise _spill_error(exc) from None
         self.samples += len(data) // 4
         return offset
 
