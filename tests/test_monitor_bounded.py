@@ -223,3 +223,66 @@ def test_a_finished_run_keeps_its_summary_not_its_buffers(tmp_path):
     assert run.latency_stats() == before and before["max_s"] == 0.5
     assert len(run.latency_s) <= 1 and not run.accel and run.plate is None
     assert run.as_dict()["latency"] == before
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_a_viewer_gets_every_live_spectrum_in_one_recording(tmp_path):
+    """The viewer (a real Rerun server on loopback, saving what it receives) gets the file's spectra and the
+    viewer-only ones as ONE recording: both streams carry the run's recording id."""
+    import os
+    import shutil
+    import signal
+    import sys
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import rerun as rr
+
+    from support.waiting import wait_until
+    from test_replay_rrd import rrd_store, rrd_table
+    from viewer.monitor.live import Monitor, MonitorOptions
+    from viewer.replay.layout import LIVE_SPECTRUM
+
+    exe = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
+    if exe is None:
+        pytest.skip("no rerun executable")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen([exe, "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        def listening() -> bool:
+            with socket.socket() as c:
+                return c.connect_ex(("127.0.0.1", port)) == 0
+
+        wait_until(listening, interval_s=0.1, describe=f"the rerun server listening on port {port}")
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        monitor = Monitor(SimpleNamespace(get=lambda *a, **k: None), MonitorOptions(compact_saved=False),  # type: ignore[arg-type]
+                          sinks=lambda i: [rr.FileSink(str(tmp_path / "live.rrd"), write_footer=False),
+                                           rr.GrpcSink(url)],
+                          viewer_sinks=lambda i: [rr.GrpcSink(url)], log=lambda line: None)
+        run = monitor._new_run("default", "r1")
+        fs, block = 2000.0, 500
+        t_all = np.arange(int(20 * fs)) / fs
+        x = (0.5 * np.sin(2 * np.pi * 25.0 * t_all)).astype(np.float32)
+        for i in range(0, x.size, block):
+            m = SimpleNamespace(t0_s=t_all[i], sample_period_s=1.0 / fs)
+            monitor._after_sensor(run, SimpleNamespace(name="accelerometer"), m, x[i:i + block], None)  # type: ignore[arg-type]
+            monitor._spectrum(run)
+        monitor._finish(run)
+
+        def spectra_received():
+            try:  # written by the server as data arrive
+                t = rrd_table(rrd_store(received), LIVE_SPECTRUM).column("sim_time").cast("int64").to_numpy()
+            except Exception:
+                return None
+            return len(set(t)) == 65
+
+        wait_until(spectra_received, timeout_s=30, interval_s=0.5, describe="the 65 spectra received by the viewer")
+        (entry,) = rr.chunk.RrdReader(str(received)).recordings()
+        assert entry.recording_id == "default/r1"
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=10)
