@@ -119,7 +119,25 @@ def iter_chunk_messages(buf: Any, layout: McapLayout, refs: Iterable[ChunkRef], 
             continue
         finally:
             body.release()
+            _drop_pages(buf, ref.offset, ref.length)
         yield from _chunk_messages(chunk.records, channels, ref, path, damage)
+
+
+def _drop_pages(buf: Any, offset: int, length: int) -> None:
+    """Let the kernel take back the mapped pages of a chunk once it is decompressed (``MADV_DONTNEED``): they
+    stay in the page cache, not in the process's resident set, so that reading a file of any length through
+    its mapping does not hold the whole file resident (an hour's 40 MB MCAP did, a third of the peak of
+    ``analysis lco``). A later access reads them in again; a buffer that is not a mapping is left alone."""
+    if not isinstance(buf, mmap.mmap) or not hasattr(mmap, "MADV_DONTNEED"):
+        return
+    start = offset - offset % mmap.PAGESIZE
+    end = min(len(buf), offset + length)
+    end -= end % mmap.PAGESIZE  # whole pages only: the last one may hold the next chunk's start
+    if end > start:
+        try:
+            buf.madvise(mmap.MADV_DONTNEED, start, end - start)
+        except (OSError, ValueError):  # advice only
+            pass
 
 
 def _scanned_messages(scanned: list[ScannedRecord], channels: dict[int, Any], path: str, damage: list[Damage]
