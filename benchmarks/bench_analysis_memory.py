@@ -99,14 +99,18 @@ def main() -> int:
         wall, cpu, peak, code, out = run_child([sys.executable, "-m", "analysis.cli", "lco", str(path), "--calibration",
                                            str(cal), "--json"])
         doc = json.loads(out) if code == 0 else {"dwells": [], "skipped_dwells": []}
-        rows.append((minutes, wall, cpu, peak, code, len(doc["dwells"]), len(doc["skipped_dwells"])))
-    print(f"{'recording':>10} {'wall s':>8} {'CPU s':>7} {'peak RSS MB':>12} {'status':>7} {'dwells':>7} {'skipped':>8}")
-    for minutes, wall, cpu, peak, code, n, k in rows:
-        print(f"{minutes:8.0f} m {wall:8.2f} {cpu:7.2f} {peak:12.0f} {code:7d} {n:7d} {k:8d}")
+        specs = campaign_specs(minutes * 60.0)
+        dwell_s = minutes * 60.0 / len(specs)
+        rows.append((minutes, wall, cpu, peak, code, len(doc["dwells"]), len(doc["skipped_dwells"]), dwell_s))
+    # the per-dwell peak follows a dwell's length, which differs a little between the campaigns
+    print(f"{'recording':>10} {'wall s':>8} {'CPU s':>7} {'peak RSS MB':>12} {'status':>7} {'dwells':>7} {'skipped':>8} "
+          f"{'dwell s':>8}")
+    for minutes, wall, cpu, peak, code, n, k, dwell_s in rows:
+        print(f"{minutes:8.0f} m {wall:8.2f} {cpu:7.2f} {peak:12.0f} {code:7d} {n:7d} {k:8d} {dwell_s:8.1f}")
     if len(rows) >= 2:
-        (m0, w0, c0, p0, *_), (m1, w1, c1, p1, *_) = rows[0], rows[-1]
+        (m0, w0, c0, p0, *_, d0), (m1, w1, c1, p1, *_, d1) = rows[0], rows[-1]
         print(f"ratios {m1:g} min / {m0:g} min: length {m1 / m0:.2f}x, wall {w1 / w0:.2f}x, CPU {c1 / c0:.2f}x, "
-              f"peak RSS {p1 / p0:.2f}x")
+              f"peak RSS {p1 / p0:.2f}x (a dwell's length {d1 / d0:.2f}x)")
     print(f"load average (1, 5, 15 min) at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"recordings in {work}")
     return 0
