@@ -286,3 +286,18 @@ def test_a_viewer_gets_every_live_spectrum_in_one_recording(tmp_path):
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=10)
+
+
+def test_the_viewer_only_sinks_are_the_viewers_of_the_command_line(tmp_path):
+    import argparse
+
+    import rerun as rr
+
+    from viewer.cli.monitor import _sinks_factory
+
+    save_only = argparse.Namespace(save=str(tmp_path / "a.rrd"), connect=None)
+    assert _sinks_factory(save_only, None, viewers_only=True)(0) == []
+    both = argparse.Namespace(save=str(tmp_path / "b.rrd"), connect="rerun+http://127.0.0.1:9/proxy")
+    viewers = _sinks_factory(both, "rerun+http://127.0.0.1:8/proxy", viewers_only=True)(0)
+    assert [type(s) for s in viewers] == [rr.GrpcSink, rr.GrpcSink]
+    assert [type(s) for s in _sinks_factory(both, None)(0)] == [rr.FileSink, rr.GrpcSink]
