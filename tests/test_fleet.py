@@ -12,7 +12,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -31,6 +30,9 @@ from tunnel_sim.config_toml import config_from_dict, dump_toml, load_config
 from tunnel_sim.fleet import FleetError, FleetOptions, FleetSpec, members_of, parse_seeds, parse_vary, run_fleet
 from tunnel_sim.fleet.manifest import verify_manifest
 from tunnel_sim.fleet.member import member_identity
+from tunnel_sim.fleet.progress import ProgressLine
+from support.terminal import Terminal
+from support.dask_cluster import fleet_processes, free_port, guards, start_external_cluster, stop_all
 from support.waiting import wait_until
 
 SHORT = ["--model", "rom", "--alphas", "0", "--speeds", "44:50:2", "--dwell", "12", "--no-theory", "--no-replay"]
@@ -43,22 +45,7 @@ def _spec(seeds=(1, 2), vary=None, **kw) -> FleetSpec:
                      base_config_toml=dump_toml(base), theory=False, replay=False, **kw)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _fleet_processes(where: Path) -> list[psutil.Process]:
-    """Every process of this machine whose command line names ``where`` (members, their nodes and DAQs)."""
-    found = []
-    for p in psutil.process_iter(["cmdline"]):
-        try:
-            if any(str(where) in part for part in (p.info["cmdline"] or [])):
-                found.append(p)
-        except (psutil.NoSuchProcess, psutil.AccessDenied):
-            pass
-    return found
+_free_port, _fleet_processes = free_port, fleet_processes
 
 
 def _data(recording: Path) -> dict[str, list[bytes]]:
@@ -181,10 +168,26 @@ def test_an_out_holding_another_fleet_or_anything_else_is_refused(tmp_path, caps
 
 @pytest.fixture(scope="module")
 def local_fleet(tmp_path_factory):
-    """Two seeds on a LocalCluster of two workers."""
+    """Two seeds on a LocalCluster of two workers; its status line, as a terminal received it, in
+    ``status-line.txt`` beside the fleet's folder."""
     out = tmp_path_factory.mktemp("fleet") / "two-workers"
-    result = run_fleet(_spec(), load_config(None), FleetOptions(out_dir=out, workers=2), log=lambda m: None)
+    screen = Terminal()
+    result = run_fleet(_spec(), load_config(None), FleetOptions(out_dir=out, workers=2), log=lambda m: None,
+                       status=ProgressLine(screen))
+    (out.parent / "status-line.txt").write_bytes(screen.getvalue().encode())  # bytes: \r kept as is
     return out, result
+
+
+@pytest.mark.e2e
+def test_a_fleet_on_a_terminal_keeps_one_updating_status_line(local_fleet):
+    out, _ = local_fleet
+    text = (out.parent / "status-line.txt").read_bytes().decode()
+    assert text.endswith("\n") and text.count("\n") == 1, text  # one line, ended once the fleet is over
+    states = [s.rstrip() for s in text.rstrip("\n").split("\r") if s.strip()]
+    assert len(states) >= 2, states  # redrawn in place as members started and finished
+    assert all(s.startswith("fleet: ") and " running, " in s and " left" in s for s in states), states
+    assert states[-1].startswith("fleet: 2/2 done, 0 running, 0 failed"), states
+    assert any(" 1 running" in s or " 2 running" in s for s in states), states
 
 
 @pytest.mark.e2e
@@ -278,51 +281,7 @@ def test_resume_keeps_verified_members_and_reruns_an_edited_one(local_fleet, tmp
 # ---------------------------------------------------------------------------------------- an external cluster
 
 
-def _start_external_cluster(tmp_path: Path, n_workers: int) -> tuple[str, list[subprocess.Popen]]:
-    port = _free_port()
-    env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1")
-    bindir = Path(sys.executable).parent
-    dask = str(bindir / "dask") if (bindir / "dask").exists() else shutil.which("dask")
-    logs = tmp_path / "dask-logs"
-    logs.mkdir()
-    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                              stdout=subprocess.DEVNULL, stderr=(logs / "scheduler.log").open("w"), env=env,
-                              start_new_session=True)]
-    address = f"tcp://127.0.0.1:{port}"
-    for i in range(n_workers):
-        procs.append(subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--nworkers", "1",
-                                       "--host", "127.0.0.1", "--no-dashboard", "--name", f"w{i}"],
-                                      stdout=subprocess.DEVNULL, stderr=(logs / f"worker{i}.log").open("w"), env=env,
-                                      start_new_session=True))
-    from distributed import Client
-
-    def ready() -> bool:
-        try:
-            with Client(address, timeout=2) as c:
-                return len(c.scheduler_info()["workers"]) == n_workers
-        except OSError:
-            return False
-
-    wait_until(ready, timeout_s=60, interval_s=0.5, describe="the external scheduler and its workers")
-    return address, procs
-
-
-def _stop_all(procs: list[subprocess.Popen]) -> None:
-    for p in reversed(procs):
-        try:
-            os.killpg(p.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-    for p in reversed(procs):
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-
-
-def _guards(out: Path) -> list[psutil.Process]:
-    return [p for p in _fleet_processes(out) if "tunnel_sim.fleet.guard" in " ".join(p.cmdline())]
+_start_external_cluster, _stop_all, _guards = start_external_cluster, stop_all, guards
 
 
 @pytest.mark.e2e
@@ -459,6 +418,11 @@ def test_a_failing_member_is_marked_with_its_reason_and_the_command_exits_1(tmp_
     assert m["status"] == "failed" and m["attempts"] == 1
     assert m["reason"].startswith("tunnel-sim campaign exit 2:") and "--no-such-flag" in m["reason"], m["reason"]
     assert not (out / m["directory"] / "manifest.json").exists()
+    # stderr is not a terminal here: the status is plain lines, the failure a line of its own, no \r
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    assert "fleet: seed1 failed: tunnel-sim campaign exit 2" in err
+    assert "fleet: 0/1 done, 0 running, 1 failed, about 0 s left" in err.splitlines()
 
 
 def test_member_results_carry_predictions_when_the_analysis_made_them(tmp_path):

@@ -10,8 +10,9 @@ any worker that has the package can run it). It
    (tunnel node, DAQ, analysis) is one process group, which the guard ends if the worker dies;
    EP is a Unix socket of its own (``unixsock-stream/...``) or a free loopback port; scouting is off in every
    session (:mod:`daq.wire.session`), so two members on one host never exchange a sample;
-3. waits for it, looking every second for the fleet's cancel event (Ctrl-C of the fleet) and the member's
-   wall-clock limit: on either, the whole group is killed;
+3. waits for it, watching (:mod:`tunnel_sim.fleet.heartbeat`) the fleet's cancel event (Ctrl-C of the fleet),
+   its client's heartbeat (a fleet client killed with SIGKILL, whose scheduler would let a running member fly
+   on: Dask cannot stop a running task) and the member's wall-clock limit: on any, the whole group is killed;
 4. on success reads the results and writes ``member.json`` and then ``manifest.json`` (sha256 of every file),
    which ``--resume`` verifies.
 
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from daq.wire import strict_json
+from tunnel_sim.fleet.heartbeat import TIMEOUT_S, HeartbeatWatch, worker_client_or_none
 from tunnel_sim.fleet.manifest import write_json_atomic, write_manifest
 from tunnel_sim.fleet.results import first_failure, member_results
 
@@ -71,17 +73,6 @@ def _kill_group(pgid: int) -> None:
         os.killpg(pgid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
         pass
-
-
-def _cancelled(event_name: str | None) -> bool:
-    if not event_name:
-        return False
-    try:
-        from distributed import Event
-
-        return bool(Event(event_name).is_set())
-    except Exception:  # the scheduler is gone, or this is not a worker: nothing asks us to stop
-        return False
 
 
 def _count_attempt(fleet_dir: Path, name: str, token: str) -> int:
@@ -129,6 +120,7 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
         ``name``, ``seed``, ``overrides``, ``config_toml``, ``config_sha256``, ``campaign_args`` (list of str),
         ``directory`` (absolute member folder), ``fleet_dir``, ``endpoint`` (``unix`` or ``tcp``),
         ``timeout_s``, ``token`` (this fleet run), ``cancel_event`` (name of a Dask event, or None),
+        ``heartbeat`` (name of the client's heartbeat variable, or None), ``heartbeat_timeout_s``,
         ``python`` (interpreter to use, or None for this one's), ``clearance_toml`` (optional: the clearance
         plan's ``[clearance]`` table, written to ``clearance.toml`` and passed as ``--clearance-config``).
 
@@ -162,32 +154,34 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
     cmd += ["--"] + campaign
     log_path = folder / "member.log"
     deadline = time.monotonic() + float(task.get("timeout_s", 3600.0))
+    watch = HeartbeatWatch(worker_client_or_none(), task.get("heartbeat"), task.get("cancel_event"),
+                           timeout_s=float(task.get("heartbeat_timeout_s", TIMEOUT_S)))
     try:
         with log_path.open("w", encoding="utf-8") as log:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                     start_new_session=True, cwd=str(folder), env=member_environment())
             try:
-                last_look = 0.0
                 while True:
                     try:
                         code = proc.wait(timeout=0.25)
                         break
                     except subprocess.TimeoutExpired:
                         pass
-                    now = time.monotonic()
-                    if now > deadline:
-                        out["reason"] = f"did not finish within {float(task.get('timeout_s', 3600.0)):g} s of wall time"
+                    stop = None
+                    if time.monotonic() > deadline:
+                        stop = ("failed", f"did not finish within {float(task.get('timeout_s', 3600.0)):g} s of "
+                                          "wall time")
+                    elif watch.cancelled():
+                        stop = ("cancelled", "the fleet was stopped")
+                    elif watch.orphaned():
+                        stop = ("failed", f"its fleet client is gone (no heartbeat for {watch.timeout_s:g} s)")
+                    if stop is not None:
+                        out["status"], out["reason"] = stop
                         _kill_group(proc.pid)
                         proc.wait()
                         return out
-                    if now - last_look > 1.0:
-                        last_look = now
-                        if _cancelled(task.get("cancel_event")):
-                            out["status"], out["reason"] = "cancelled", "the fleet was stopped"
-                            _kill_group(proc.pid)
-                            proc.wait()
-                            return out
             finally:
+                watch.stop()
                 _kill_group(proc.pid)  # whatever of the member still runs (normally nothing)
         out["exit_code"] = code
         if code not in _OK_CODES:

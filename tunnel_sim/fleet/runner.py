@@ -11,7 +11,8 @@ An orchestration shell (cluster, files, subprocesses on the workers). :func:`run
    (``distributed.scheduler.allowed-failures`` 1: the member is retried once elsewhere, then marked failed);
 4. submits one :func:`tunnel_sim.fleet.member.run_member` per member and one
    :func:`tunnel_sim.fleet.model_flutter.model_flutter` per distinct configuration and angle;
-5. follows them, writing ``fleet.json`` (atomically) as each finishes, with a progress line: members done,
+5. keeps a heartbeat (:mod:`tunnel_sim.fleet.heartbeat`) by which a member ends itself once this client is
+   gone, and follows them, writing ``fleet.json`` (atomically) as each finishes, with a progress line: members done,
    running, failed, and an estimate of the time left;
 6. on Ctrl-C sets the fleet's cancel event (every running member kills its process group), cancels what has not
    started, closes the client and the cluster (a worker that goes takes its members' groups with it: the guard).
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 import datetime
 import json
-import math
 import sys
 import time
 import uuid
@@ -31,9 +31,11 @@ from typing import Any, Callable
 
 from daq.wire import strict_json
 from tunnel_sim.config import SimConfig
+from tunnel_sim.fleet.heartbeat import TIMEOUT_S, Heartbeat
 from tunnel_sim.fleet.manifest import verify_manifest, write_json_atomic
 from tunnel_sim.fleet.member import member_identity, run_member
 from tunnel_sim.fleet.model_flutter import model_flutter
+from tunnel_sim.fleet.progress import ProgressLine, format_duration, time_left_s
 from tunnel_sim.fleet.spec import FleetError, FleetSpec, Member, members_of
 
 __all__ = ["FleetOptions", "FleetResult", "run_fleet", "check_out_dir", "FLEET_FILE", "FLEET_FORMAT"]
@@ -63,6 +65,8 @@ class FleetOptions:
         How long to try to reach ``scheduler``.
     model_flutter : bool
         Compute the model's flutter speed per distinct configuration and angle.
+    heartbeat_timeout_s : float
+        See :mod:`tunnel_sim.fleet.heartbeat`.
     """
 
     out_dir: Path
@@ -72,6 +76,8 @@ class FleetOptions:
     member_timeout_s: float = 3600.0
     connect_timeout_s: float = 5.0
     model_flutter: bool = True
+    heartbeat_timeout_s: float = TIMEOUT_S
+    """A member whose fleet client's heartbeat has not changed for this long ends its process group, s."""
 
 
 @dataclass
@@ -134,20 +140,14 @@ def _task(spec: FleetSpec, m: Member, out: Path, opts: FleetOptions, token: str,
             "config_sha256": m.config_sha256, "campaign_args": spec.campaign_arguments(m.alpha_deg),
             "directory": str((out / "members" / m.name).resolve()), "fleet_dir": str(out.resolve()),
             "endpoint": spec.endpoint, "timeout_s": opts.member_timeout_s, "token": token, "cancel_event": event,
-            "python": None, "clearance_toml": spec.clearance_toml}
+            "heartbeat": f"{event}-heartbeat", "heartbeat_timeout_s": opts.heartbeat_timeout_s, "python": None,
+            "clearance_toml": spec.clearance_toml}
 
 
 def _entry(m: Member) -> dict[str, Any]:
     return {"index": m.index, "name": m.name, "seed": m.seed, "overrides": m.overrides, "alpha_deg": m.alpha_deg,
             "config_sha256": m.config_sha256, "directory": f"members/{m.name}", "status": "pending",
             "reason": None, "wall_time_s": None, "attempts": 0, "host": None, "results": [], "resumed": False}
-
-
-def _fmt_s(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = max(0.0, s)
-    return f"{s / 60:.0f} min {s % 60:02.0f} s" if s >= 60 else f"{s:.0f} s"
 
 
 class _Cluster:
@@ -213,9 +213,10 @@ def _describe_error(exc: BaseException) -> str:
 
 
 def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
-              log: Callable[[str], None] = lambda m: print(m, file=sys.stderr, flush=True),
+              log: Callable[[str], None] | None = None,
               progress: Callable[[dict[str, int], float], None] | None = None,
-              side_tasks: dict[str, tuple[Callable[..., Any], tuple[Any, ...]]] | None = None) -> FleetResult:
+              side_tasks: dict[str, tuple[Callable[..., Any], tuple[Any, ...]]] | None = None,
+              status: ProgressLine | None = None) -> FleetResult:
     """Carry out the fleet (see the module docstring).
 
     Parameters
@@ -224,14 +225,19 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     base : SimConfig
         The base configuration the ``--vary`` overrides apply to.
     opts : FleetOptions
-    log : callable
-        Receives the fleet's messages (one line each) and the progress line.
+    log : callable, optional
+        Receives the fleet's messages (one line each), and the status lines when there is no ``status``. None:
+        both go to a :class:`~tunnel_sim.fleet.progress.ProgressLine` on stderr (one line updated in place
+        on a terminal, plain lines otherwise).
     progress : callable, optional
         ``progress(counts, eta_s)`` after every look at the members (counts of ``complete``, ``failed``,
         ``running``, ``pending``, ``total``); for tests and front ends.
     side_tasks : dict, optional
         ``{name: (fn, args)}``: further module-level functions to run on the same cluster beside the members
         (the campaign's theory per angle); their outcomes are in ``FleetResult.side_results``.
+    status : ProgressLine, optional
+        Where the status line (members done / running / failed, time left) goes; messages too when ``log`` is
+        None.
 
     Raises
     ------
@@ -241,6 +247,9 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
         A ``--vary`` key or value the configuration refuses.
     """
     t_start = time.perf_counter()
+    if log is None:
+        status = status or ProgressLine(sys.stderr)
+        log = status.message
     members = members_of(spec, base)
     out = Path(opts.out_dir)
     old = check_out_dir(out, spec.identity(), opts.resume)
@@ -286,11 +295,17 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
             f"(start some with: dask worker {opts.scheduler} --nthreads 1)")
     log(f"fleet: {len(to_run)} member(s) to run on {sum(cluster.client.nthreads().values())} worker thread(s) "
         f"({'scheduler ' + opts.scheduler if opts.scheduler else 'a local cluster'}); {out}")
+    heartbeat = None
     try:
+        heartbeat = Heartbeat(cluster.client, f"{event}-heartbeat")  # members end themselves once it stops
         _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress, result,
-                side_tasks or {}, token)
+                side_tasks or {}, token, status)
     finally:
+        if status is not None:
+            status.close()
         t_close = time.perf_counter()
+        if heartbeat is not None:
+            heartbeat.stop()
         cluster.close()
         result.timings_s["cluster_close"] = time.perf_counter() - t_close
         result.timings_s["total"] = time.perf_counter() - t_start
@@ -315,7 +330,7 @@ def _merge_model_flutter(doc: dict[str, Any], records: list[dict[str, Any]]) -> 
 
 
 def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress,
-            result, side_tasks, token) -> None:
+            result, side_tasks, token, status) -> None:
     client = cluster.client
     t0 = time.perf_counter()
     futures = {}
@@ -338,8 +353,8 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
     side = {client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False, priority=-1): name
             for name, (fn, args) in side_tasks.items()}
     walls: list[float] = []
+    started_at: dict[str, float] = {}  # when each running member was first seen started (this clock), s
     last_line, last_print = "", 0.0
-    tty = sys.stderr.isatty()
     try:
         while futures or flutter_futures or side:
             for f in [f for f in side if f.done()]:
@@ -351,23 +366,26 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
             changed = _collect_members(futures, entries, walls, log)
             changed = _collect_flutter(flutter_futures, doc, spec.model) or changed
             running_keys = cluster.running_keys()
+            now = time.perf_counter()
             for f, name in futures.items():
                 # processing on a worker, and started there (a worker may hold a task it has not begun)
                 started = f.key in running_keys and _started(Path(tasks[name]["fleet_dir"]), name, tasks[name]["token"])
                 entries[name]["status"] = "running" if started else "queued"
+                if started:
+                    started_at.setdefault(name, now)
             if changed:
                 _merge_model_flutter(doc, [])
                 doc["updated"] = _now()
                 write_json_atomic(fleet_path, doc)
             counts = _counts(doc)
             left = counts["running"] + counts["queued"]
-            eta = (sum(walls) / len(walls)) * left / cluster.slots() if walls else math.inf
-            if left == 0 and flutter_futures:
-                eta = math.nan
+            running = [now - started_at[n] for n in futures.values() if entries[n]["status"] == "running"]
+            eta = time_left_s(sum(walls) / len(walls) if walls else None, running, counts["queued"], cluster.slots())
             line = (f"fleet: {counts['complete']}/{counts['total']} done, {counts['running']} running, "
-                    f"{counts['failed']} failed, ETA {_fmt_s(eta) if left else '-'}")
-            now = time.perf_counter()
-            if line != last_line and (tty or now - last_print > 5.0 or changed):
+                    f"{counts['failed']} failed, about {format_duration(eta) if left else '0 s'} left")
+            if status is not None:
+                status.update(line, urgent=changed)
+            elif line != last_line and (now - last_print > 5.0 or changed):
                 log(line)
                 last_line, last_print = line, now
             if progress is not None:
