@@ -12,6 +12,16 @@ scheduling, fleet.json, the model's flutter speed, the report -- as a fraction o
 target <= 5 %), with the breakdown. The machine has two cores shared with whatever else runs: the load average
 is printed beside the numbers.
 
+Where the CPU goes (:mod:`benchmarks.process_cpu`, every process's user + system time sampled from
+``/proc``): per member flown alone, CPU seconds per process (tunnel node, recorder, analysis, campaign) and
+the cores it keeps busy, ``u = CPU / wall``; per fleet, the members' CPU and the fleet's own (its client and
+scheduler, the Dask workers, the members' guards). Two bounds on the scaling follow, measured in the same run,
+printed beside the issue's ratio (which is not redefined): two members at once on ``C`` cores cannot go faster
+than ``C / u`` times one (``scaling <= min(1, C / (2 u))``), and the 2-worker fleet cannot take less wall
+time than its CPU over ``C`` (``scaling <= T1 C / (2 CPU2)``). Other users' load lowers what is reached, not
+these bounds: the cores each process waited for (run-queue time, ``/proc/PID/task/*/schedstat``) are printed
+too.
+
 Run: ``python -m benchmarks.bench_fleet [--dwell 12] [--speeds 44:50:2] [--repeat 2] [--paper]`` from the repository root.
 """
 
@@ -26,6 +36,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.process_cpu import ProcessCpu, TreeCpu, TreeSampler, run_sampled
 from tunnel_sim.campaign.plan import CampaignPlan
 from tunnel_sim.config_toml import dump_toml, load_config
 from tunnel_sim.fleet import FleetOptions, FleetSpec, run_fleet
@@ -61,22 +72,34 @@ def main() -> None:
         # interleaved rounds, the fastest of each kind kept: on a shared machine the other users' load comes and
         # goes, and the minimum is the run it disturbed least
         plain_walls: list[float] = []
-        runs: dict[int, tuple[float, object]] = {}
+        alone: list[TreeCpu] = []  # the plain campaigns of the fastest round, each sampled
+        runs: dict[int, tuple[float, object, TreeCpu]] = {}
         for r in range(args.repeat):
             t0 = time.perf_counter()
+            trees = []
             for s in seeds:
-                subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out",
-                                str(tmp_path / f"plain{r}-{s}"), "--seed", str(s)] + spec.campaign_arguments(),
-                               capture_output=True, check=True)
+                trees.append(run_sampled([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out",
+                                          str(tmp_path / f"plain{r}-{s}"), "--seed", str(s)]
+                                         + spec.campaign_arguments(), interval_s=0.1))
+                assert trees[-1].exit_code == 0, trees[-1].exit_code
             plain_walls.append(time.perf_counter() - t0)
+            if plain_walls[-1] == min(plain_walls):
+                alone = trees
             for n in (1, 2):
                 out = tmp_path / f"fleet{n}-{r}"
+                cpu0 = time.process_time()
+                sampler = TreeSampler(os.getpid(), interval_s=0.1, include_root=False)
                 t0 = time.perf_counter()
                 res = run_fleet(spec, base, FleetOptions(out_dir=out, workers=n), log=lambda m: None)
                 wall = time.perf_counter() - t0
+                tree = sampler.stop()
+                # this process: the fleet's client and its LocalCluster's scheduler, less the sampler itself
+                tree.processes.append(ProcessCpu(os.getpid(), "fleet client", ["bench_fleet"],
+                                                 cpu_s=time.process_time() - cpu0 - sampler.own_cpu_s,
+                                                 last_s=wall))
                 assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
                 if n not in runs or wall < runs[n][0]:
-                    runs[n] = (wall, res)
+                    runs[n] = (wall, res, tree)
             print(f"  round {r + 1}: plain {plain_walls[-1]:.1f} s, load average {os.getloadavg()[0]:.2f}")
         t_plain = min(plain_walls)
         from analysis.fleet import write_fleet_report
@@ -85,10 +108,10 @@ def main() -> None:
         write_fleet_report(runs[2][1].out_dir, runs[2][1].out_dir / "report")
         t_report = time.perf_counter() - t0
         doc1 = json.loads((runs[1][1].out_dir / "fleet.json").read_text())
-    (t1, r1), (t2, _) = runs[1], runs[2]
+    (t1, r1, _), (t2, _, _) = runs[1], runs[2]
     members_sum_1 = r1.timings_s["members_sum"]  # type: ignore[attr-defined]
     print(f"  plain campaigns one after another   {t_plain:7.1f} s")
-    for n, (wall, res) in runs.items():
+    for n, (wall, res, _) in runs.items():
         t = res.timings_s  # type: ignore[attr-defined]
         print(f"  fleet, {n} worker(s)                 {wall:7.1f} s  (cluster start {t['cluster_start']:.1f} s, "
               f"members {t['members']:.1f} s wall / {t['members_sum']:.1f} s summed, close {t['cluster_close']:.1f} s)")
@@ -101,9 +124,48 @@ def main() -> None:
           f"(target <= 5 %)")
     print(f"fleet, 1 worker / plain campaigns one after another = {t1 / t_plain:.2f}")
     print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}")
+    _breakdown(alone, {n: tree for n, (_, _, tree) in runs.items()}, t1, len(seeds))
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
     if args.paper:
         _paper()
+
+
+MEMBER_ROLES = ("node", "recorder", "analysis", "campaign", "replay", "other")
+FLEET_ROLES = ("fleet client", "dask worker", "guard")
+
+
+def _roles(tree: TreeCpu, roles: tuple[str, ...]) -> dict[str, float]:
+    by = tree.by_role()
+    return {r: by.get(r, 0.0) for r in roles if by.get(r, 0.0) > 0.0}
+
+
+def _breakdown(alone: list[TreeCpu], fleets: dict[int, TreeCpu], t1: float, n_members: int) -> None:
+    """Where the CPU goes, and the bounds it puts on the 2-worker speedup on this machine (module docstring)."""
+    cores = os.cpu_count() or 1
+    print(f"where the CPU goes ({cores} cores; CPU = user + system s, from /proc):")
+    for i, tree in enumerate(alone, 1):
+        roles = ", ".join(f"{r} {s:.2f}" for r, s in _roles(tree, MEMBER_ROLES).items())
+        print(f"  member {i} alone: wall {tree.wall_s:5.2f} s, CPU {tree.cpu_s:5.2f} s [{roles}] = "
+              f"{tree.cores:.2f} core(s); waited {tree.runqueue_wait_s:.2f} s for a core (the kernel's count of its "
+              f"reaped processes: {tree.reaped_children_cpu_s:.2f} s CPU)")
+    wall_alone = sum(t.wall_s for t in alone)
+    cpu_alone = sum(t.cpu_s for t in alone)
+    u = cpu_alone / wall_alone
+    print(f"  one member alone keeps {u:.2f} core(s) busy (CPU {cpu_alone / len(alone):.2f} s per member over "
+          f"{wall_alone / len(alone):.2f} s wall)")
+    for n, tree in fleets.items():
+        member_cpu = sum(_roles(tree, MEMBER_ROLES).values())
+        own = _roles(tree, FLEET_ROLES)
+        roles = ", ".join(f"{r} {s:.2f}" for r, s in _roles(tree, MEMBER_ROLES).items())
+        print(f"  fleet, {n} worker(s): members' CPU {member_cpu:.2f} s = {member_cpu / n_members:.2f} s per member "
+              f"[{roles}]; the fleet's own CPU {sum(own.values()):.2f} s "
+              f"[{', '.join(f'{r} {s:.2f}' for r, s in own.items())}]; waited {tree.runqueue_wait_s:.1f} s for a core "
+              f"(the kernel's count of the reaped workers' trees: {tree.reaped_children_cpu_s:.2f} s CPU)")
+    print(f"bound from one member's parallelism: 2 members at once on {cores} cores run at most "
+          f"{min(2.0, cores / u):.2f} x one: scaling <= {min(1.0, cores / (2.0 * u)):.2f} of ideal")
+    cpu2 = fleets[2].cpu_s
+    print(f"bound from the 2-worker fleet's CPU ({cpu2:.1f} s on {cores} cores: wall >= {cpu2 / cores:.1f} s): "
+          f"scaling <= T1 C / (2 CPU2) = {t1 * cores / (2.0 * cpu2):.2f} of ideal")
 
 
 def _paper() -> None:

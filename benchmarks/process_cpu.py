@@ -21,7 +21,7 @@ from pathlib import Path
 
 import psutil
 
-__all__ = ["ProcessCpu", "TreeCpu", "role_of", "run_sampled"]
+__all__ = ["ProcessCpu", "TreeCpu", "TreeSampler", "print_tree", "role_of", "run_sampled"]
 
 
 def role_of(cmdline: list[str]) -> str:
@@ -39,6 +39,10 @@ def role_of(cmdline: list[str]) -> str:
         return "analysis"
     if "tunnel_sim.cli campaign" in words:
         return "campaign"
+    if "tunnel_sim.cli fleet" in words:
+        return "fleet client"
+    if "multiprocessing" in words or "distributed" in words or "dask" in words:
+        return "dask worker"
     return "other"
 
 
@@ -53,6 +57,13 @@ class ProcessCpu:
     first_s: float = 0.0
     last_s: float = 0.0
     threads: int = 1
+    runqueue_wait_s: float = 0.0
+    """Time its threads were ready to run but waited for a core (``/proc/PID/task/*/schedstat``), s: the
+    machine's other load (or the member's own processes) taking the cores."""
+
+    @property
+    def alive_s(self) -> float:
+        return self.last_s - self.first_s
 
 
 @dataclass
@@ -77,64 +88,112 @@ class TreeCpu:
         return sum(p.cpu_s for p in self.processes)
 
     @property
+    def runqueue_wait_s(self) -> float:
+        return sum(p.runqueue_wait_s for p in self.processes)
+
+    @property
     def cores(self) -> float:
         """Mean number of cores the command kept busy: CPU seconds / wall seconds."""
         return self.cpu_s / self.wall_s if self.wall_s > 0 else float("nan")
 
 
-def run_sampled(cmd: list[str], interval_s: float = 0.05, cwd: Path | None = None,
-                env: dict[str, str] | None = None) -> TreeCpu:
-    """Run ``cmd`` to its end, sampling the CPU time of every process of its tree (see the module docstring)."""
-    seen: dict[int, ProcessCpu] = {}
-    handles: dict[int, psutil.Process] = {}
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd, env=env)
-    root = psutil.Process(proc.pid)
-    handles[proc.pid] = root
+class TreeSampler:
+    """Sample the CPU time of every descendant of ``root_pid`` (and of the root itself when ``include_root``)
+    from a thread of this process, every ``interval_s``, until :meth:`stop`.
 
-    def look() -> None:
-        now = time.perf_counter() - t0
+    ``own_cpu_s`` (after :meth:`stop`) is the sampling thread's own CPU time, s: on a machine of two cores the
+    measurement takes its share too, and it is printed beside the figures.
+    """
+
+    def __init__(self, root_pid: int, interval_s: float = 0.1, include_root: bool = True) -> None:
+        import threading
+
+        self.root = psutil.Process(root_pid)
+        self.interval_s = float(interval_s)
+        self.include_root = include_root
+        self.seen: dict[int, ProcessCpu] = {}
+        self._handles: dict[int, psutil.Process] = {root_pid: self.root} if include_root else {}
+        self._t0 = time.perf_counter()
+        self._stop = threading.Event()
+        self.own_cpu_s = 0.0
+        self._children0 = _children_cpu_s()
+        self._thread = threading.Thread(target=self._run, name="tree-sampler", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        c0 = time.thread_time()
+        while not self._stop.is_set():
+            self.look()
+            self._stop.wait(self.interval_s)
+        self.own_cpu_s = time.thread_time() - c0
+
+    def look(self) -> None:
+        """One reading of every process of the tree."""
+        now = time.perf_counter() - self._t0
         try:
-            for c in root.children(recursive=True):
-                handles.setdefault(c.pid, c)
+            for c in self.root.children(recursive=True):
+                self._handles.setdefault(c.pid, c)
         except psutil.NoSuchProcess:
             pass
-        for pid, h in list(handles.items()):
+        for pid, h in list(self._handles.items()):
             try:
                 with h.oneshot():
                     t = h.cpu_times()
-                    rec = seen.get(pid)
+                    rec = self.seen.get(pid)
                     if rec is None:
-                        rec = seen[pid] = ProcessCpu(pid, "other", [], first_s=now)
+                        rec = self.seen[pid] = ProcessCpu(pid, "other", [], first_s=now)
                     if not rec.cmdline:
                         rec.cmdline = h.cmdline()
                         rec.role = role_of(rec.cmdline)
                     rec.cpu_s = max(rec.cpu_s, t.user + t.system)
                     rec.threads = max(rec.threads, h.num_threads())
+                    rec.runqueue_wait_s = max(rec.runqueue_wait_s, _runqueue_wait_s(pid))
                     rec.last_s = now
             except (psutil.NoSuchProcess, psutil.ZombieProcess, psutil.AccessDenied):
-                handles.pop(pid, None)
+                self._handles.pop(pid, None)
 
-    while proc.poll() is None:
-        look()
-        time.sleep(interval_s)
-    wall = time.perf_counter() - t0
-    return TreeCpu(wall_s=wall, exit_code=proc.returncode, processes=list(seen.values()),
-                   reaped_children_cpu_s=_children_rusage())
-
-
-_RUSAGE_BEFORE: list[float] = []
+    def stop(self, exit_code: int = 0) -> TreeCpu:
+        """Stop sampling; the tree's figures (``wall_s`` from the sampler's start)."""
+        self._stop.set()
+        self._thread.join()
+        return TreeCpu(wall_s=time.perf_counter() - self._t0, exit_code=exit_code, processes=list(self.seen.values()),
+                       reaped_children_cpu_s=_children_cpu_s() - self._children0)
 
 
-def _children_rusage() -> float:
-    """CPU seconds of this process's reaped descendants since the previous call (resource.RUSAGE_CHILDREN)."""
+def run_sampled(cmd: list[str], interval_s: float = 0.05, cwd: Path | None = None,
+                env: dict[str, str] | None = None) -> TreeCpu:
+    """Run ``cmd`` to its end, sampling the CPU time of every process of its tree (see the module docstring)."""
+    children0 = _children_cpu_s()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd, env=env)
+    sampler = TreeSampler(proc.pid, interval_s)  # started after the child: it counts what that one reaps
+    proc.wait()
+    tree = sampler.stop(proc.returncode)
+    tree.reaped_children_cpu_s = _children_cpu_s() - children0
+    return tree
+
+
+def _runqueue_wait_s(pid: int) -> float:
+    """Summed run-queue wait of the process's live threads (second field of ``schedstat``, ns), s."""
+    total = 0
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            try:
+                with open(f"/proc/{pid}/task/{task}/schedstat", encoding="ascii") as fh:
+                    total += int(fh.read().split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    except OSError:
+        pass
+    return total * 1e-9
+
+
+def _children_cpu_s() -> float:
+    """CPU seconds of this process's reaped descendants so far (``resource.RUSAGE_CHILDREN``: a child's own
+    reaped children count once it is reaped itself)."""
     import resource
 
     ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    total = ru.ru_utime + ru.ru_stime
-    before = _RUSAGE_BEFORE[-1] if _RUSAGE_BEFORE else 0.0
-    _RUSAGE_BEFORE.append(total)
-    return total - before
+    return ru.ru_utime + ru.ru_stime
 
 
 def print_tree(tree: TreeCpu, label: str, file=sys.stdout) -> None:
@@ -142,7 +201,8 @@ def print_tree(tree: TreeCpu, label: str, file=sys.stdout) -> None:
     roles = tree.by_role()
     parts = ", ".join(f"{r} {s:.1f} s" for r, s in sorted(roles.items(), key=lambda kv: -kv[1]))
     print(f"  {label}: wall {tree.wall_s:.1f} s, CPU {tree.cpu_s:.1f} s = {tree.cores:.2f} core(s) "
-          f"[{parts}] (kernel's count of the reaped tree: {tree.reaped_children_cpu_s:.1f} s)", file=file)
+          f"[{parts}], waited {tree.runqueue_wait_s:.1f} s for a core (kernel's count of the reaped tree: "
+          f"{tree.reaped_children_cpu_s:.1f} s CPU)", file=file)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -152,11 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     if not argv:
         print("usage: python -m benchmarks.process_cpu -- COMMAND...", file=sys.stderr)
         return 2
-    _children_rusage()
     tree = run_sampled(argv, env=dict(os.environ))
     print_tree(tree, " ".join(argv[:4]))
     for p in sorted(tree.processes, key=lambda p: -p.cpu_s):
-        print(f"    {p.role:<9} pid {p.pid:<7} {p.cpu_s:6.2f} s CPU, alive {p.last_s - p.first_s:5.1f} s, "
+        print(f"    {p.role:<9} pid {p.pid:<7} {p.cpu_s:6.2f} s CPU, {p.runqueue_wait_s:5.2f} s waiting for a core, "
+              f"alive {p.alive_s:5.1f} s (from {p.first_s:5.1f} s), "
               f"{p.threads} thread(s): {' '.join(p.cmdline[1:6])}")
     return tree.exit_code
 

@@ -43,6 +43,19 @@ __all__ = ["FleetOptions", "FleetResult", "run_fleet", "check_out_dir", "FLEET_F
 FLEET_FILE = "fleet.json"
 FLEET_FORMAT = "tunnel-sim-fleet/1"
 
+LOCAL_CLUSTER_QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""The fleet's LocalCluster without the bookkeeping it does not use, which takes the members' cores on a small
+machine: the workers' statistical profiler (a stack sample of every thread each 10 ms, for the dashboard, which
+the fleet does not start), the event loops' 20 ms tick watch, the 0.5 s system monitor, the nannies' 0.1 s
+memory poll (the members are subprocesses: their memory is not the worker's). Measured idle, a LocalCluster of
+two workers for 20 s: the workers 0.3 s of CPU each with Dask's defaults, 0.05 s with these; the process that
+holds the scheduler 0.46 s, 0.13 s. An external cluster keeps its own configuration."""
+
 
 @dataclass
 class FleetOptions:
@@ -174,7 +187,7 @@ class _Cluster:
             import os
 
             n = opts.workers or os.cpu_count() or 1
-            with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+            with dask.config.set({"distributed.scheduler.allowed-failures": 1, **LOCAL_CLUSTER_QUIET}):
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
