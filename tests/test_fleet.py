@@ -359,9 +359,15 @@ def test_ctrl_c_stops_every_member_and_leaves_no_process(tmp_path, sig):
     out = tmp_path / "interrupted"
     long_members = ["--model", "rom", "--alphas", "0", "--speeds", "10:50:2", "--dwell", "20", "--no-theory",
                     "--no-replay"]
-    proc = subprocess.Popen([sys.executable, "-m", "tunnel_sim.cli", "fleet", "--seeds", "1:3", "--workers", "2",
-                             "--out", str(out)] + long_members, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    # a pytest started with SIGINT ignored (as a background job of a script) would hand that on to the fleet,
+    # which would then never see the Ctrl-C: the fleet starts with Python's own SIGINT handling, as from a shell
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "tunnel_sim.cli", "fleet", "--seeds", "1:3", "--workers", "2",
+                                 "--out", str(out)] + long_members, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     try:
         wait_until(lambda: len(_guards(out)) == 2 and all(
             (out / "members" / f"seed{s}" / "node-default.log").exists() for s in (1, 2)), timeout_s=90,
