@@ -40,6 +40,7 @@ from benchmarks.process_cpu import ProcessCpu, TreeCpu, TreeSampler, run_sampled
 from tunnel_sim.campaign.plan import CampaignPlan
 from tunnel_sim.config_toml import dump_toml, load_config
 from tunnel_sim.fleet import FleetOptions, FleetSpec, run_fleet
+from tunnel_sim.fleet.model_flutter import model_flutter
 
 
 def _speeds(text: str) -> tuple[float, ...]:
@@ -116,6 +117,10 @@ def main() -> None:
         print(f"  fleet, {n} worker(s)                 {wall:7.1f} s  (cluster start {t['cluster_start']:.1f} s, "
               f"members {t['members']:.1f} s wall / {t['members_sum']:.1f} s summed, close {t['cluster_close']:.1f} s)")
     print(f"  analysis fleet (report)             {t_report:7.1f} s")
+    t0 = time.perf_counter()
+    model_flutter(spec.base_config_toml, "rom", 0.0)
+    print(f"  the model's flutter speed, one task  {time.perf_counter() - t0:7.1f} s (timed here once; a task of "
+          f"the fleet, on a worker, part of its overhead)")
     print(f"  model flutter speed (per config)    {doc1['model_flutter'][0]['flutter_speed_mps']:.3f} m/s")
     scaling = t1 / (2.0 * t2)
     print(f"scaling 1 -> 2 workers: T1 / (2 T2) = {scaling:.2f} of ideal (target >= 0.85)")
@@ -162,10 +167,14 @@ def _breakdown(alone: list[TreeCpu], fleets: dict[int, TreeCpu], t1: float, n_me
               f"[{', '.join(f'{r} {s:.2f}' for r, s in own.items())}]; waited {tree.runqueue_wait_s:.1f} s for a core "
               f"(the kernel's count of the reaped workers' trees: {tree.reaped_children_cpu_s:.2f} s CPU)")
     print(f"bound from one member's parallelism: 2 members at once on {cores} cores run at most "
-          f"{min(2.0, cores / u):.2f} x one: scaling <= {min(1.0, cores / (2.0 * u)):.2f} of ideal")
+          f"{min(2.0, cores / u):.2f} x one: scaling <= min(1, C / (2 u)) = {min(1.0, cores / (2.0 * u)):.2f} of ideal")
     cpu2 = fleets[2].cpu_s
     print(f"bound from the 2-worker fleet's CPU ({cpu2:.1f} s on {cores} cores: wall >= {cpu2 / cores:.1f} s): "
-          f"scaling <= T1 C / (2 CPU2) = {t1 * cores / (2.0 * cpu2):.2f} of ideal")
+          f"scaling <= min(1, T1 C / (2 CPU2)) = {min(1.0, t1 * cores / (2.0 * cpu2)):.2f} of ideal "
+          f"(unclipped {t1 * cores / (2.0 * cpu2):.2f})")
+    waited = sum(t.runqueue_wait_s for t in alone)
+    print(f"the machine's other load: the members flown alone waited {waited / len(alone):.2f} s for a core per "
+          f"member ({waited / cpu_alone:.2f} s per CPU second); on an idle machine that is near 0 and u is higher")
 
 
 def _paper() -> None:

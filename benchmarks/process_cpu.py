@@ -57,6 +57,8 @@ class ProcessCpu:
     first_s: float = 0.0
     last_s: float = 0.0
     threads: int = 1
+    settled: bool = False
+    """Its command line has been read long enough after it started to be its own (not its parent's)."""
     runqueue_wait_s: float = 0.0
     """Time its threads were ready to run but waited for a core (``/proc/PID/task/*/schedstat``), s: the
     machine's other load (or the member's own processes) taking the cores."""
@@ -142,9 +144,10 @@ class TreeSampler:
                     rec = self.seen.get(pid)
                     if rec is None:
                         rec = self.seen[pid] = ProcessCpu(pid, "other", [], first_s=now)
-                    if not rec.cmdline:
+                    if not rec.settled:  # a child shows its parent's command line until its exec
                         rec.cmdline = h.cmdline()
                         rec.role = role_of(rec.cmdline)
+                        rec.settled = now - rec.first_s > 1.0
                     rec.cpu_s = max(rec.cpu_s, t.user + t.system)
                     rec.threads = max(rec.threads, h.num_threads())
                     rec.runqueue_wait_s = max(rec.runqueue_wait_s, _runqueue_wait_s(pid))
