@@ -124,7 +124,8 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
             if identify:
                 from analysis.prediction.recording import identify_recording
 
-                args.identified += identify_recording(rec, cal, settle_s=args.settle_s, warn=_warn)[0]
+                args.identified += identify_recording(rec, cal, settle_s=args.settle_s, warn=_warn,
+                                                      jobs=getattr(args, "jobs", 1))[0]
         except AnalysisInputError as exc:
             if "no settled dwell" in str(exc):
                 continue  # e.g. a calibration-only run
@@ -347,6 +348,22 @@ def _rig_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", default=None, metavar="NAME", help="analyse only this rig's runs (default: every run)")
 
 
+def _jobs_type(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--jobs must be a whole number, got {text!r}") from None
+    if not 1 <= n <= 256:
+        raise argparse.ArgumentTypeError(f"--jobs must be between 1 and 256, got {n}")
+    return n
+
+
+def _jobs_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", type=_jobs_type, default=1, metavar="N",
+                   help="identify the dwells in N processes at once (default 1: the campaign runs the report "
+                        "beside its other processes); the same results")
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     _rig_option(p)
     p.add_argument("--calibration", required=True, metavar="CAL.json", help="calibration file from 'analysis calibrate'")
@@ -418,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flutter-json", default=None, dest="flutter_json", metavar="ONSET.json",
                    help="also write the onset document of 'analysis flutter --json' (the same dwell analysis, "
                         "done once), before the figures")
+    _jobs_option(p)
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("export", help="every sample of every channel, calibrated, as CSV, Parquet or netCDF")
     p.add_argument("file", metavar="FILE", help="MCAP recording (its numbered segments are read too)")

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -179,7 +180,8 @@ def _breakdown(alone: list[TreeCpu], fleets: dict[int, TreeCpu], t1: float, n_me
 
 def _paper() -> None:
     """``tunnel-sim campaign --paper`` end to end, one campaign against its angles on two workers."""
-    walls = {}
+    walls: dict[str, float] = {}
+    steps: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-fleet-paper-") as tmp:
         for label, extra in (("one campaign", []), ("--workers 2", ["--workers", "2"])):
             t0 = time.perf_counter()
@@ -188,11 +190,21 @@ def _paper() -> None:
                                   capture_output=True, text=True)
             walls[label] = time.perf_counter() - t0
             timings = [ln.strip() for ln in proc.stdout.splitlines() if "timings:" in ln]
+            if timings:
+                steps[label] = {k: float(v) for k, v in re.findall(r"(\w+) ([0-9.]+) s", timings[0])}
             print(f"  campaign --paper, {label:<14} {walls[label]:7.1f} s (exit {proc.returncode}) "
                   f"{timings[0] if timings else ''}")
     ratio = walls["--workers 2"] / walls["one campaign"]
     print(f"campaign --paper --workers 2 / one campaign = {ratio:.2f} (target <= 0.6); "
           f"load average {os.getloadavg()[0]:.2f}")
+    # the merge analyses every angle's recording in one `analysis report` after the members: that part does not
+    # shrink with workers, so even a flight twice as fast leaves (run / 2 + the rest) of the one campaign
+    one = steps.get("one campaign", {})
+    if "run" in one:
+        rest = walls["one campaign"] - one["run"]
+        print(f"bound from the serial analysis: the one campaign's run {one['run']:.0f} s and the rest (theory, "
+              f"analysis, start) {rest:.0f} s: with the run halved, --workers 2 / one campaign >= "
+              f"{(one['run'] / 2.0 + rest) / walls['one campaign']:.2f}")
 
 
 if __name__ == "__main__":

@@ -120,3 +120,19 @@ def test_near_flutter_the_identification_meets_the_linear_root_only_when_the_res
     assert abs(weak.damping_ratio - z_root) < 3.0 * weak.damping_ratio_sd + 0.001
     assert standard.frequency_hz > f_root * 1.02
     assert standard.damping_ratio > z_root + 0.01
+
+
+def test_dwells_identified_in_two_processes_are_the_ones_identified_in_one(sweep):
+    """``jobs=2`` (``analysis report --jobs 2``, the split campaign's merge): the same identifications, in the
+    same order, field for field; a dwell that cannot be identified is named the same way."""
+    one, skipped_one = identify_recording(sweep, CAL)
+    two, skipped_two = identify_recording(sweep, CAL, jobs=2)
+    assert len(one) == 3 and skipped_one == skipped_two == []
+    np.testing.assert_equal([dataclasses.asdict(d) for d in two], [dataclasses.asdict(d) for d in one])  # exact
+    flat = dataclasses.replace(sweep, strain_v=Signal(sweep.strain_v.times_s, np.full(sweep.strain_v.values.size, 0.5),
+                                                      "V", "strain"))
+    lines_one: list[str] = []
+    lines_two: list[str] = []
+    assert identify_recording(flat, CAL, warn=lines_one.append)[1] == identify_recording(
+        flat, CAL, warn=lines_two.append, jobs=2)[1]
+    assert lines_one == lines_two and len(lines_one) == 3

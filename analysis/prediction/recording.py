@@ -68,29 +68,75 @@ def dwell_channels(recording: Recording, calibration: Calibration, dwell: Dwell)
 
 
 def identify_recording(recording: Recording, calibration: Calibration, settle_s: float = 5.0,
-                       min_duration_s: float = 4.0, warn: Callable[[str], None] | None = None, **options
-                       ) -> tuple[list[DwellIdentification], list[SkippedDwell]]:
-    """Identify every settled wind-on dwell of a run (module docstring)."""
+                       min_duration_s: float = 4.0, warn: Callable[[str], None] | None = None, jobs: int = 1,
+                       **options) -> tuple[list[DwellIdentification], list[SkippedDwell]]:
+    """Identify every settled wind-on dwell of a run (module docstring).
+
+    ``jobs`` > 1 identifies the dwells in that many processes at once (each with one BLAS thread): the same
+    identifications, in the same order (each dwell's is a pure function of its samples), in less wall time
+    where cores are free -- a campaign split over a cluster analyses every angle's recording at the end.
+    """
     if recording.tunnel is None:
         raise AnalysisInputError("the recording has no tunnel-state channel: cannot find the dwells")
     dwells = find_dwells(recording.tunnel, recording.events, settle_s, min_duration_s=min_duration_s)
     rho = recording.described("flow.air_density_kg_m3")
     rho = float(rho) if isinstance(rho, (int, float)) and math.isfinite(rho) and rho > 0 else DEFAULT_AIR_DENSITY_KG_M3
-    out, skipped = [], []
+    # (dwell, its channels or the reason it has none), in the dwells' order
+    prepared: list[tuple[Dwell, tuple[np.ndarray, float] | str]] = []
     for d in dwells:
         if d.speed_set_mps <= 0.0:
             continue
         if recording.damage_touching(d.start_s, d.end_s):
-            skipped.append(SkippedDwell(d.speed_set_mps, d.alpha_deg, "data lost"))
+            prepared.append((d, "data lost"))
             continue
         try:
-            y, fs = dwell_channels(recording, calibration, d)
-            out.append(identify_dwell(y, fs, d.speed_set_mps, d.alpha_deg, rho, **options))
+            prepared.append((d, dwell_channels(recording, calibration, d)))
         except AnalysisInputError as exc:
-            skipped.append(SkippedDwell(d.speed_set_mps, d.alpha_deg, str(exc)))
-            if warn is not None:
-                warn(f"dwell at {d.speed_set_mps:g} m/s, alpha {d.alpha_deg:g} deg not identified: {exc}")
+            prepared.append((d, f"!{exc}"))
+    calls = [(y_fs[0], y_fs[1], d.speed_set_mps, d.alpha_deg, rho) for d, y_fs in prepared if not isinstance(y_fs, str)]
+    outcomes = iter(_identify_all(calls, options, jobs))
+    out, skipped = [], []
+    for d, y_fs in prepared:
+        if y_fs == "data lost":
+            skipped.append(SkippedDwell(d.speed_set_mps, d.alpha_deg, "data lost"))
+            continue
+        outcome = y_fs[1:] if isinstance(y_fs, str) else next(outcomes)
+        if isinstance(outcome, DwellIdentification):
+            out.append(outcome)
+            continue
+        skipped.append(SkippedDwell(d.speed_set_mps, d.alpha_deg, str(outcome)))
+        if warn is not None:
+            warn(f"dwell at {d.speed_set_mps:g} m/s, alpha {d.alpha_deg:g} deg not identified: {outcome}")
     return out, skipped
+
+
+def _identify_one(call: tuple[Any, ...], options: dict[str, Any]) -> DwellIdentification | str:
+    """:func:`identify_dwell` of one dwell, or the reason it cannot be identified."""
+    try:
+        return identify_dwell(*call, **options)
+    except AnalysisInputError as exc:
+        return str(exc)
+
+
+def _one_blas_thread() -> None:
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
+
+
+def _identify_all(calls: list[tuple[Any, ...]], options: dict[str, Any], jobs: int) -> list[DwellIdentification | str]:
+    """Every call's outcome, in order; in ``jobs`` processes when there is more than one call."""
+    jobs = max(1, min(int(jobs), len(calls)))
+    if jobs == 1:
+        return [_identify_one(c, options) for c in calls]
+    import functools
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # fork: the children start with this process's modules (no re-import), and only the samples cross over
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork"),
+                             initializer=_one_blas_thread) as pool:
+        return list(pool.map(functools.partial(_identify_one, options=options), calls))
 
 
 def group_by_alpha(dwells: Sequence[DwellIdentification], tol: float = 0.05) -> list[list[DwellIdentification]]:

@@ -6,7 +6,8 @@ that one angle -- its own calibrations, then the speed sweep -- in ``OUT/angles/
 with the campaign's seed. The theory runs on the same cluster, one task per angle (flutter for both in-plane
 conditions and the LCO map at that angle), merged into one data set. Then, in ``OUT`` as for one campaign:
 ``theory/``, ``calibration.json`` (from the first angle's calibrations), ``report/`` (``analysis report`` over
-every angle's recording, which also writes the onset per angle, ``flutter.json``), ``summary.json`` (the
+every angle's recording, which also writes the onset per angle, ``flutter.json``; its dwells identified in as
+many processes as the local workers, at most this machine's cores: ``--jobs``), ``summary.json`` (the
 steps, the onset per angle beside the theory, the timings, and the recordings), and each angle's recording
 linked as ``recording_alpha<A>.mcap``.
 
@@ -96,7 +97,7 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
         _link(out / "angles" / m["directory"] / "recording.mcap", link)
         recordings.append(link)
     result.recording = recordings[0]
-    _merge_outputs(opts, result, recordings, fleet, log)
+    _merge_outputs(opts, result, recordings, fleet, log, workers=workers, scheduler=scheduler)
     result.completed = True
     return result
 
@@ -122,7 +123,7 @@ def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | 
 
 
 def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: list[Path], fleet: Any,
-                   log: Callable[[str], None]) -> None:
+                   log: Callable[[str], None], workers: int | None = None, scheduler: str | None = None) -> None:
     """Theory, calibrate, report over every recording, summary.json: the steps of one campaign."""
 
     from tunnel_sim.outputs.theory_outputs import write_theory_outputs
@@ -158,8 +159,10 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
     onset = out / "flutter.json"
     onset.unlink(missing_ok=True)
     report_log = out / "analysis-report.log"
+    # the dwells of every angle identified on this machine's cores at once (the members are over by now)
+    jobs = (workers or os.cpu_count() or 1) if scheduler is None else (os.cpu_count() or 1)
     cmd = analysis + ["report", *map(str, recordings), "--calibration", str(cal), "--out", str(out / "report"),
-                      "--flutter-json", str(onset)]
+                      "--flutter-json", str(onset), "--jobs", str(max(1, min(jobs, os.cpu_count() or 1)))]
     if result.theory is not None:
         cmd += ["--theory", str(out / "theory")]
     missing = [] if outcome.status == "ok" else ["calibrate:default"]
