@@ -137,7 +137,7 @@ def main() -> None:
 
 
 MEMBER_ROLES = ("node", "recorder", "analysis", "campaign", "replay", "other")
-FLEET_ROLES = ("fleet client", "dask worker", "guard")
+FLEET_ROLES = ("fleet client", "dask worker", "guard", "model flutter")
 
 
 def _roles(tree: TreeCpu, roles: tuple[str, ...]) -> dict[str, float]:

@@ -39,6 +39,8 @@ def role_of(cmdline: list[str]) -> str:
         return "analysis"
     if "tunnel_sim.cli campaign" in words:
         return "campaign"
+    if "tunnel_sim.cli flutter" in words:
+        return "model flutter"
     if "tunnel_sim.cli fleet" in words:
         return "fleet client"
     if "multiprocessing" in words or "distributed" in words or "dask" in words:
