@@ -178,12 +178,15 @@ def _breakdown(alone: list[TreeCpu], fleets: dict[int, TreeCpu], t1: float, n_me
           f"member ({waited / cpu_alone:.2f} s per CPU second); on an idle machine that is near 0 and u is higher")
 
 
-def _paper() -> None:
-    """``tunnel-sim campaign --paper`` end to end, one campaign against its angles on two workers."""
+def _paper(order: tuple[str, ...] = ("one campaign", "--workers 2")) -> None:
+    """``tunnel-sim campaign --paper`` end to end, one campaign against its angles on two workers (run in
+    ``order``: the reverse order brackets a drift of the machine's other load)."""
     walls: dict[str, float] = {}
     steps: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-fleet-paper-") as tmp:
-        for label, extra in (("one campaign", []), ("--workers 2", ["--workers", "2"])):
+        extras = {"one campaign": [], "--workers 2": ["--workers", "2"]}
+        for label in order:
+            extra = extras[label]
             t0 = time.perf_counter()
             proc = subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--paper", "--no-replay",
                                    "--out", str(Path(tmp) / label.replace(" ", "_"))] + extra,
@@ -197,14 +200,13 @@ def _paper() -> None:
     ratio = walls["--workers 2"] / walls["one campaign"]
     print(f"campaign --paper --workers 2 / one campaign = {ratio:.2f} (target <= 0.6); "
           f"load average {os.getloadavg()[0]:.2f}")
-    # the merge analyses every angle's recording in one `analysis report` after the members: that part does not
-    # shrink with workers, so even a flight twice as fast leaves (run / 2 + the rest) of the one campaign
-    one = steps.get("one campaign", {})
-    if "run" in one:
-        rest = walls["one campaign"] - one["run"]
-        print(f"bound from the serial analysis: the one campaign's run {one['run']:.0f} s and the rest (theory, "
-              f"analysis, start) {rest:.0f} s: with the run halved, --workers 2 / one campaign >= "
-              f"{(one['run'] / 2.0 + rest) / walls['one campaign']:.2f}")
+    # each step against the same step of the one campaign: the flight can at best halve on two workers; a
+    # ratio below 0.5 says the machine's other load fell between the two runs (which flatters the total too)
+    one, split = steps.get("one campaign", {}), steps.get("--workers 2", {})
+    for step in ("run", "analysis"):
+        if one.get(step) and step in split:
+            print(f"  {step}: --workers 2 / one campaign = {split[step] / one[step]:.2f} "
+                  f"({split[step]:.0f} s / {one[step]:.0f} s)")
 
 
 if __name__ == "__main__":
