@@ -16,8 +16,9 @@ kept recordings (after a change to the prediction code) without flying anything.
 
 Per case, plan and method it prints: how many seeds gave a flutter speed, the bias and RMS error relative to U_f
 (%), the mean half-width of the 90 % interval (% of U_f, over the seeds where both ends are finite), its coverage
-(fraction of the seeds whose interval holds U_f; a seed without an interval counts as a miss), the coverage of the
-one-sided 90 % lower bound (fraction with the bound at or below U_f), the overshoots (dwells flown at or above U_f,
+(fraction of the seeds whose interval holds U_f; a seed without a finite interval -- no crossing seen, or an
+interval unbounded above -- counts as a miss), the fraction of seeds with a finite interval (``fin``) and the
+coverage among those (``c|fin``: is a finite interval honest?), the coverage of the one-sided 90 % lower bound (fraction with the bound at or below U_f), the overshoots (dwells flown at or above U_f,
 summed over the seeds) and the simulated minutes per angle (mean).
 
 ROM node by default (``--model rom``): the reduced-order aerodynamics, about 10x faster than the full lattice;
@@ -171,6 +172,10 @@ def collect(out: Path, fleet_dirs: list[tuple[str, Path]], cases: list[str], see
     return records, truths
 
 
+def _frac(x: float) -> str:
+    return f"{x:5.2f}" if math.isfinite(x) else "    –"
+
+
 def _pct(x: float) -> str:
     return f"{x:+6.1f}" if math.isfinite(x) else "     –"
 
@@ -188,7 +193,7 @@ def summarise(records: list[dict], truths: dict[str, float]) -> list[dict]:
             overs = sum(sum(1 for u in r["speeds_flown_mps"] if u >= u_f) for r in recs)
             minutes = sum(r["simulated_s_per_angle"] for r in recs) / len(recs) / 60.0
             for method in METHODS:
-                errs, halves, covered, lb_ok = [], [], 0, 0
+                errs, halves, covered, lb_ok, finite = [], [], 0, 0, 0
                 for r in recs:
                     p = next((p for p in r["predictions"] if p.get("method") == method), None)
                     if p is None:
@@ -199,6 +204,7 @@ def summarise(records: list[dict], truths: dict[str, float]) -> list[dict]:
                     if iv and all(v is not None and math.isfinite(v) for v in iv):
                         halves.append(100.0 * 0.5 * (iv[1] - iv[0]) / u_f)
                         covered += int(iv[0] <= u_f <= iv[1])
+                        finite += 1
                     lb = p.get("lower_bound_90_mps")
                     lb_ok += int(lb is not None and lb <= u_f)
                 n = len(recs)
@@ -207,19 +213,22 @@ def summarise(records: list[dict], truths: dict[str, float]) -> list[dict]:
                 rows.append({"case": case, "plan": plan, "method": method, "seeds": n, "with_speed": len(errs),
                              "u_f_mps": u_f, "bias_pct": bias, "rms_pct": rms,
                              "half_width_pct": sum(halves) / len(halves) if halves else math.nan,
-                             "coverage": covered / n, "lower_bound_coverage": lb_ok / n, "overshoots": overs,
+                             "coverage": covered / n, "finite_intervals": finite / n,
+                             "coverage_of_finite": covered / finite if finite else math.nan,
+                             "lower_bound_coverage": lb_ok / n, "overshoots": overs,
                              "minutes_per_angle": minutes})
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
     head = (f"{'case':<9} {'plan':<9} {'method':<24} {'N':>3} {'w/U':>4} {'U_f':>6} {'bias%':>6} {'rms%':>6} "
-            f"{'half%':>6} {'cover':>5} {'LBcov':>5} {'over':>4} {'min/ang':>7}")
+            f"{'half%':>6} {'cover':>5} {'fin':>5} {'c|fin':>5} {'LBcov':>5} {'over':>4} {'min/ang':>7}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(f"{r['case']:<9} {r['plan']:<9} {r['method']:<24} {r['seeds']:>3} {r['with_speed']:>4} "
                      f"{r['u_f_mps']:6.2f} {_pct(r['bias_pct'])} {_pct(r['rms_pct'])} "
-                     f"{_pct(r['half_width_pct'])} {r['coverage']:5.2f} {r['lower_bound_coverage']:5.2f} "
+                     f"{_pct(r['half_width_pct'])} {r['coverage']:5.2f} {r['finite_intervals']:5.2f} "
+                     f"{_frac(r['coverage_of_finite'])} {r['lower_bound_coverage']:5.2f} "
                      f"{r['overshoots']:>4} {r['minutes_per_angle']:7.1f}")
     return "\n".join(lines)
 
