@@ -33,7 +33,7 @@ docs/API.md; they load on first use.
 
 from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from daq._lazy import lazy_face as _lazy_face
+from daq.faces import lazy_face as _lazy_face
 
 if _TYPE_CHECKING:
     from analysis.data.opened import open_recording, RecordingFile

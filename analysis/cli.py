@@ -148,7 +148,7 @@ def _turbulence_intensity(recordings: Sequence[Recording]) -> float | None:
     return None
 
 
-def cmd_calibrate(args: argparse.Namespace) -> int:
+def _cmd_calibrate(args: argparse.Namespace) -> int:
     from analysis.calibration.io import save_calibration
     from analysis.calibration.records import calibrate_recording
 
@@ -183,7 +183,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_lco(args: argparse.Namespace) -> int:
+def _cmd_lco(args: argparse.Namespace) -> int:
     from analysis.report.theory import load_theory
 
     _, _, results = _analyse(args)
@@ -230,7 +230,7 @@ def _write_atomically(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
-def cmd_flutter(args: argparse.Namespace) -> int:
+def _cmd_flutter(args: argparse.Namespace) -> int:
     from analysis.report.pipeline import analyse_flutter
 
     _, swept, results = _analyse(args, identify=True)
@@ -253,7 +253,7 @@ def cmd_flutter(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_report(args: argparse.Namespace) -> int:
+def _cmd_report(args: argparse.Namespace) -> int:
     from analysis.report.pipeline import analyse_flutter
     from analysis.report.document import write_report
     from analysis.report.theory import load_theory
@@ -275,7 +275,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_export(args: argparse.Namespace) -> int:
+def _cmd_export(args: argparse.Namespace) -> int:
     from analysis.calibration.io import load_calibration
     from analysis.data.export import export_table
     from analysis.data.frames import MissingOptionalDependency
@@ -298,7 +298,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_predict_flutter(args: argparse.Namespace) -> int:
+def _cmd_predict_flutter(args: argparse.Namespace) -> int:
     from analysis.prediction import predict_from_recording
 
     doc = predict_from_recording(args.file, args.calibration, below_mps=args.below, below_fraction=args.below_fraction,
@@ -335,7 +335,7 @@ def cmd_predict_flutter(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_fleet(args: argparse.Namespace) -> int:
+def _cmd_fleet(args: argparse.Namespace) -> int:
     from analysis.fleet import write_fleet_report
 
     out = Path(args.out) if args.out else Path(args.dir) / "report"
@@ -399,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
                    dest="settle_s", help="discarded after each fixture starts, s")
     _rig_option(p)
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_calibrate)
+    p.set_defaults(func=_cmd_calibrate)
     p = sub.add_parser("lco", help="per-dwell LCO amplitude, frequency, harmonics, static deflection")
     p.add_argument("files", nargs="+", metavar="FILE")
     _common(p)
@@ -407,12 +407,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--theory", metavar="DIR", default=None,
                    help="theory data set (tunnel-sim theory --point accelerometer --out DIR): adds the theory at "
                         "the accelerometer and at the tip, and the model-based tip estimate, per dwell")
-    p.set_defaults(func=cmd_lco)
+    p.set_defaults(func=_cmd_lco)
     p = sub.add_parser("flutter", help="flutter onset speed and frequency per angle, and the subcritical estimate")
     p.add_argument("files", nargs="+", metavar="FILE")
     _common(p)
     p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
-    p.set_defaults(func=cmd_flutter)
+    p.set_defaults(func=_cmd_flutter)
     p = sub.add_parser("predict-flutter", help="flutter speed predicted from subcritical dwells (identified modes, "
                        "Zimmerman-Weissenburger, damping extrapolation, ARMA/Jury, envelope test), 90 %% intervals")
     p.add_argument("file", metavar="FILE", help="MCAP recording of the DAQ")
@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--below-fraction", type=float, default=None, dest="below_fraction", metavar="F",
                        help="predict from the dwells below F times each angle's highest dwell speed")
     p.add_argument("--json", action="store_true", help='print {"angles": [...]}')
-    p.set_defaults(func=cmd_predict_flutter)
+    p.set_defaults(func=_cmd_predict_flutter)
     p = sub.add_parser("report", help="the paper's figures and a Markdown report")
     p.add_argument("files", nargs="+", metavar="FILE")
     _common(p)
@@ -436,7 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the onset document of 'analysis flutter --json' (the same dwell analysis, "
                         "done once), before the figures")
     _jobs_option(p)
-    p.set_defaults(func=cmd_report)
+    p.set_defaults(func=_cmd_report)
     p = sub.add_parser("export", help="every sample of every channel, calibrated, as CSV, Parquet or netCDF")
     p.add_argument("file", metavar="FILE", help="MCAP recording (its numbered segments are read too)")
     p.add_argument("--calibration", default=None, metavar="CAL.json",
@@ -447,11 +447,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle-s", type=float, default=5.0, dest="settle_s",
                    help="dwell settling time for the dwell column, s (default 5, as the analysis)")
     _rig_option(p)
-    p.set_defaults(func=cmd_export)
+    p.set_defaults(func=_cmd_export)
     p = sub.add_parser("fleet", help="a fleet's distributions, sensitivities and interval coverage (fleet.json)")
     p.add_argument("dir", metavar="DIR", help="the folder of `tunnel-sim fleet` (or its fleet.json)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory (default DIR/report)")
-    p.set_defaults(func=cmd_fleet)
+    p.set_defaults(func=_cmd_fleet)
     return parser
 
 

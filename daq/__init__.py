@@ -6,9 +6,9 @@ recover, info), :mod:`daq.recorder` (the recorder node) and :mod:`daq.cli` (the 
 replay into Rerun and the live monitor (``daq replay``, ``daq monitor``) are the :mod:`viewer` package's.
 """
 
-from daq._moved import install as _install_moved
+from daq.moved import install as _install_moved
 
-MOVED_MODULES: dict[str, str] = {
+_MOVED_MODULES: dict[str, str] = {
     "daq.info": "daq.recording.info",
     "daq.mcap_layout": "daq.recording.layout",
     "daq.mcap_records": "daq.recording.records",
@@ -47,13 +47,13 @@ MOVED_MODULES: dict[str, str] = {
 }
 """Old dotted paths of the flat layout -> their new rooms; importing an old path names the new one."""
 
-_install_moved(MOVED_MODULES)
+_install_moved(_MOVED_MODULES)
 
 # Public names, loaded on first use (PEP 562): importing the package stays cheap.
 
 from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from daq._lazy import lazy_face as _lazy_face
+from daq.faces import lazy_face as _lazy_face
 
 if _TYPE_CHECKING:
     from daq.recording.reader import load_recording

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from daq.wire import arguments, strict_json
 
-__all__ = ["build_parser", "main", "SUBCOMMAND_ENTRY_POINTS"]
+__all__ = ["build_parser", "main", "SUBCOMMAND_ENTRY_POINTS", "EXIT_STATUS"]
 
 EXIT_STATUS = {
     0: "success (daq recover: whatever was intact is in OUT; the report lists what was skipped)",
@@ -127,7 +127,7 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def _add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``record``, ``info`` and ``recover``."""
     from daq.wire.session import DEFAULT_ENDPOINT, add_session_arguments
 
@@ -184,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      epilog=_exit_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    add_parser(sub)
+    _add_parser(sub)
     for entry in sorted(entry_points(group=SUBCOMMAND_ENTRY_POINTS), key=lambda e: e.name):
         entry.load()(sub)
     return parser

@@ -18,7 +18,7 @@ from tunnel_sim.aeroelastic import ModalStructure, find_flutter
 from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 from tunnel_sim.config import AeroConfig, SimConfig
-from tunnel_sim.structure.model import INPLANE_ELEMENT_ORDER, _clamp_end_vertices
+from tunnel_sim.structure.model import INPLANE_ELEMENT_ORDER, clamp_end_vertices
 from tunnel_sim.structure.mesh import clamp_facets
 from tunnel_sim.structure.vonkarman import (
     build_membrane_problem,
@@ -61,7 +61,7 @@ def test_a_600_mode_inplane_expansion_stiffens_the_plate_far_beyond_the_condense
         mesh, basis, sm.phi_dofs, membrane_stiffness_voigt(mat.youngs_modulus_pa, mat.poisson_ratio, mat.thickness_m),
         inplane_order=INPLANE_ELEMENT_ORDER,
     )
-    fixed = inplane_fixed_dofs(problem, clamp_facets(mesh, sm.planform), _clamp_end_vertices(mesh, sm.planform), "zero")
+    fixed = inplane_fixed_dofs(problem, clamp_facets(mesh, sm.planform), clamp_end_vertices(mesh, sm.planform), "zero")
     g600 = expanded_quartic_tensor(problem, fixed, [600])[0]
     g_exact = condensed_quartic_tensor(problem, fixed)
     np.testing.assert_allclose(g_exact, sm.quartic_tensors["zero"], rtol=1e-6, atol=1e-9 * np.abs(g_exact).max())

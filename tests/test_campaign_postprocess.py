@@ -95,7 +95,7 @@ def _post_process_in(out: Path, rigs: tuple[str, ...], replay: bool = False) -> 
     opts = CampaignOptions(plan=CampaignPlan(alphas_deg=(0.0,), speeds_mps=(44.0,), dwell_s=10.0), out_dir=out,
                            rigs=rigs, theory=False, replay=replay)
     result = CampaignResult(out_dir=out, recording=recording, completed=True)
-    postprocess._post_process(opts, result, recording, log=lambda message: None)
+    postprocess.post_process(opts, result, recording, log=lambda message: None)
     return result, json.loads((out / "summary.json").read_text())
 
 

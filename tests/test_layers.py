@@ -57,7 +57,7 @@ def test_old_import_paths_name_the_new_one():
     import daq
     import tunnel_sim
 
-    moved = {**daq.MOVED_MODULES, **tunnel_sim.MOVED_MODULES}
+    moved = {**daq._MOVED_MODULES, **tunnel_sim._MOVED_MODULES}
     assert "daq.reader" in moved and "tunnel_sim.aeroelastic.marching" in moved
     for old, new in moved.items():
         assert importlib.util.find_spec(new) is not None, new

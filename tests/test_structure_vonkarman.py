@@ -14,7 +14,7 @@ from tunnel_sim.config import MeshConfig, PlanformConfig, SimConfig
 from tunnel_sim.structure import build_structural_model, load_structural_model
 from tunnel_sim.structure.geometry import planform_from_config
 from tunnel_sim.structure.mesh import boundary_facets_where, build_plate_mesh, clamp_facets
-from tunnel_sim.structure.model import _clamp_end_vertices
+from tunnel_sim.structure.model import clamp_end_vertices
 from tunnel_sim.structure.modes import assemble_plate_matrices, edge_dofs, plate_basis, solve_plate_modes
 from tunnel_sim.structure.vonkarman import (
     build_membrane_problem,
@@ -109,7 +109,7 @@ def test_inplane_modal_expansion_converges_to_condensation(bc):
         mesh, basis, model.phi_dofs,
         membrane_stiffness_voigt(mat.youngs_modulus_pa, mat.poisson_ratio, mat.thickness_m), inplane_order=2,
     )
-    fixed = inplane_fixed_dofs(problem, clamp_facets(mesh, model.planform), _clamp_end_vertices(mesh, model.planform), bc)
+    fixed = inplane_fixed_dofs(problem, clamp_facets(mesh, model.planform), clamp_end_vertices(mesh, model.planform), bc)
     g_exact = condensed_quartic_tensor(problem, fixed)
     sizes = [10, 50, 150, 600, 10**9]  # the paper used mxy = 600; the last is every free in-plane DOF
     expanded = expanded_quartic_tensor(problem, fixed, sizes)
@@ -143,7 +143,7 @@ def test_paper_sized_expansion_on_default_model(default_model):
     )
     for bc in ("full", "zero"):
         fixed = inplane_fixed_dofs(
-            problem, clamp_facets(basis.mesh, model.planform), _clamp_end_vertices(basis.mesh, model.planform), bc
+            problem, clamp_facets(basis.mesh, model.planform), clamp_end_vertices(basis.mesh, model.planform), bc
         )
         g_exact = condensed_quartic_tensor(problem, fixed)
         np.testing.assert_allclose(g_exact, model.quartic_tensors[bc][:3, :3, :3, :3], rtol=1e-8)

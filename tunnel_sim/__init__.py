@@ -15,11 +15,11 @@ storage, outputs
     The caches' file format; the theory's figures and files.
 """
 
-from daq._moved import install as _install_moved
+from daq.moved import install as _install_moved
 
 __version__ = "0.1.0"
 
-MOVED_MODULES: dict[str, str] = {
+_MOVED_MODULES: dict[str, str] = {
     "tunnel_sim.aeroelastic.aero_options": "tunnel_sim.aeroelastic.options.aero_options",
     "tunnel_sim.aeroelastic.build": "tunnel_sim.aeroelastic.options.build",
     "tunnel_sim.aeroelastic.flutter": "tunnel_sim.aeroelastic.solvers.flutter",
@@ -47,13 +47,13 @@ MOVED_MODULES: dict[str, str] = {
 }
 """Old dotted paths of the flat layout -> their new rooms; importing an old path names the new one."""
 
-_install_moved(MOVED_MODULES)
+_install_moved(_MOVED_MODULES)
 
 # Public names, loaded on first use (PEP 562): importing the package stays cheap.
 
 from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from daq._lazy import lazy_face as _lazy_face
+from daq.faces import lazy_face as _lazy_face
 
 if _TYPE_CHECKING:
     from tunnel_sim.config import SimConfig, ConfigError

@@ -31,6 +31,8 @@ from tunnel_sim.config import ConfigError
 
 import tunnel_sim.commands as _commands
 
+__all__ = ["build_parser", "main"]
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with every subcommand module of :mod:`tunnel_sim.commands`."""

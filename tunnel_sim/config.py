@@ -35,6 +35,9 @@ __all__ = [
     "ProtectionConfig",
     "NodeConfig",
     "SimConfig",
+    "InstrumentsConfig",
+    "clip_text",
+    "short_repr",
 ]
 
 
@@ -100,7 +103,7 @@ def short_repr(value: Any) -> str:
         return "an integer of more than 4300 digits"
 
 
-def point_in_polygon(x: float, y: float, vertices: list[tuple[float, float]]) -> bool:
+def _point_in_polygon(x: float, y: float, vertices: list[tuple[float, float]]) -> bool:
     """True if (x, y) lies inside or on the boundary of a convex counter-clockwise polygon."""
     for (x0, y0), (x1, y1) in zip(vertices, vertices[1:] + vertices[:1]):
         if (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0) < -1e-12:
@@ -655,7 +658,7 @@ class SimConfig:
             ("instruments.accelerometer", self.instruments.accelerometer),
             ("instruments.strain_gauge", self.instruments.strain_gauge),
         ):
-            if not point_in_polygon(sensor.x_m, sensor.y_m, verts):
+            if not _point_in_polygon(sensor.x_m, sensor.y_m, verts):
                 raise ConfigError(
                     f"{key}.x_m",
                     f"sensor position ({sensor.x_m}, {sensor.y_m}) m is outside the planform {verts}",

@@ -18,10 +18,18 @@ from typing import Any, Mapping
 
 from tunnel_sim.config import ConfigError, SimConfig, clip_text, short_repr
 
-__all__ = ["load_config", "config_from_dict", "config_to_dict", "dump_toml", "MAX_CONFIG_BYTES"]
+__all__ = [
+    "load_config",
+    "config_from_dict",
+    "config_to_dict",
+    "dump_toml",
+    "MAX_CONFIG_BYTES",
+    "read_toml",
+    "dataclass_from_dict",
+]
 
 
-def _build(cls: type, data: Mapping[str, Any], prefix: str) -> Any:
+def dataclass_from_dict(cls: type, data: Mapping[str, Any], prefix: str) -> Any:
     """Build dataclass ``cls`` from a mapping, recursing into nested dataclass fields."""
     if not isinstance(data, Mapping):
         raise ConfigError(prefix or "<root>", f"expected a table, got {type(data).__name__}")
@@ -34,7 +42,7 @@ def _build(cls: type, data: Mapping[str, Any], prefix: str) -> Any:
         f = known[key]
         default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default  # type: ignore[misc]
         if dataclasses.is_dataclass(default):
-            kwargs[key] = _build(type(default), value, dotted)
+            kwargs[key] = dataclass_from_dict(type(default), value, dotted)
             continue
         if isinstance(default, bool):
             if not isinstance(value, bool):
@@ -66,7 +74,7 @@ def config_from_dict(data: Mapping[str, Any]) -> SimConfig:
     ConfigError
         On an unknown key, a wrong type or an out-of-range value; the message names the dotted key.
     """
-    return _build(SimConfig, data, "")
+    return dataclass_from_dict(SimConfig, data, "")
 
 
 def load_config(path: str | Path | None = None) -> SimConfig:

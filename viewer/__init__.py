@@ -4,3 +4,5 @@ command lines (cli: ``daq replay`` and ``daq monitor``, added to the ``daq`` com
 It sits above the three other packages: it reads recordings through :mod:`daq.recording`, draws the plate from
 :mod:`tunnel_sim.structure` and takes the live spectrum from :mod:`analysis.processing`.
 """
+
+__all__: list[str] = []

@@ -4,3 +4,5 @@
 load) with their uncertainties; :mod:`.records` finds the fixture records in a recording from its events;
 :mod:`.io` reads and writes the calibration file (JSON).
 """
+
+__all__: list[str] = []

@@ -48,7 +48,7 @@ __all__ = [
     "mean_and_standard_error",
 ]
 
-STRAIN_FACTOR_CAVEAT = (
+_STRAIN_FACTOR_CAVEAT = (
     "The strain-to-tip-deflection factor holds for the static calibration load's deflected shape; under the "
     "aerodynamic load the shape differs, so static tip deflections from it are order-of-magnitude estimates."
 )
@@ -379,7 +379,7 @@ class Calibration:
     strain_baseline_v: float
     thickness_m: float | None = None
     source: str = ""
-    notes: str = STRAIN_FACTOR_CAVEAT
+    notes: str = _STRAIN_FACTOR_CAVEAT
 
     def __post_init__(self) -> None:
         for name in (

@@ -44,10 +44,10 @@ PLAUSIBLE_FACTOR = 1000.0
 """A factor's magnitude must lie within ``[nominal / F, nominal * F]``: three decades of amplifier gain or
 sensor either way, beyond which the file is a mistake (wrong units, a corrupted value), not a rig."""
 
-AC_COUPLING_MAX_HZ = 50.0
+_AC_COUPLING_MAX_HZ = 50.0
 """Largest AC-coupling corner accepted, Hz (the instrument configuration's bound)."""
 
-BASELINE_MAX_V = 1000.0
+_BASELINE_MAX_V = 1000.0
 """Largest unloaded strain reading accepted in magnitude, V (the digitiser's largest range)."""
 
 
@@ -70,10 +70,10 @@ def check_plausible(cal: Calibration, origin: str = "calibration") -> Calibratio
         unc = getattr(cal, unc_name)
         if not (math.isfinite(unc) and 0.0 <= unc < value):
             raise bad(unc_name, f"must be >= 0 and below |{name}| = {value:g}")
-    if not 0.0 <= cal.accelerometer_ac_coupling_hz <= AC_COUPLING_MAX_HZ:
-        raise bad("accelerometer_ac_coupling_hz", f"must lie in [0, {AC_COUPLING_MAX_HZ:g}] Hz")
-    if not abs(cal.strain_baseline_v) <= BASELINE_MAX_V:
-        raise bad("strain_baseline_v", f"must lie within +/- {BASELINE_MAX_V:g} V")
+    if not 0.0 <= cal.accelerometer_ac_coupling_hz <= _AC_COUPLING_MAX_HZ:
+        raise bad("accelerometer_ac_coupling_hz", f"must lie in [0, {_AC_COUPLING_MAX_HZ:g}] Hz")
+    if not abs(cal.strain_baseline_v) <= _BASELINE_MAX_V:
+        raise bad("strain_baseline_v", f"must lie within +/- {_BASELINE_MAX_V:g} V")
     return cal
 
 

@@ -4,3 +4,5 @@ campaign's link writes (:mod:`analysis.clearance.records`), over JSON lines on i
 (:mod:`analysis.clearance.service`). The same code as ``analysis calibrate`` and ``analysis predict-flutter``:
 the records become an :class:`analysis.inputs.recording.Recording`.
 """
+
+__all__: list[str] = []

@@ -47,7 +47,7 @@ def _finite_or_none(x: Any) -> Any:
     return x
 
 
-def prediction_to_json(p: Any) -> dict[str, Any]:
+def _prediction_to_json(p: Any) -> dict[str, Any]:
     """One :class:`analysis.prediction.FlutterPrediction` as the plan reads it."""
     interval = p.interval_90_mps
     return {"method": p.method, "flutter_speed_mps": p.flutter_speed_mps,
@@ -92,7 +92,7 @@ class ClearanceAnalyst:
                     key=lambda d: d.speed_mps)
         if not at:
             raise AnalysisInputError(f"no identified dwell at {alpha_deg:g} deg to predict from")
-        return {"predictions": [prediction_to_json(p) for p in predict_flutter(at)]}
+        return {"predictions": [_prediction_to_json(p) for p in predict_flutter(at)]}
 
     def handle(self, line: str) -> dict[str, Any] | None:
         """One request line -> its reply (None for ``quit``)."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from daq._lazy import lazy_face
+from daq.faces import lazy_face
 
 if TYPE_CHECKING:
     from analysis.data.export import EXPORT_FORMATS, export_table

@@ -21,7 +21,7 @@ __all__ = ["FleetData", "ResultRow", "Prediction", "load_fleet", "fleet_from_doc
 MAX_FLEET_BYTES = 64 << 20
 """Largest fleet.json read, bytes (10 000 members of a few angles are a few MB)."""
 
-FLEET_FORMAT = "tunnel-sim-fleet/1"
+_FLEET_FORMAT = "tunnel-sim-fleet/1"
 
 
 @dataclass(frozen=True)
@@ -99,8 +99,8 @@ def _predictions(raw: Any) -> tuple[Prediction, ...]:
 
 def fleet_from_document(doc: Any, source: str = "fleet.json") -> FleetData:
     """Build :class:`FleetData` from a parsed fleet document (checked: a malformed one raises, naming ``source``)."""
-    if not isinstance(doc, dict) or doc.get("format") != FLEET_FORMAT:
-        raise _bad(source, f"no \"format\": \"{FLEET_FORMAT}\"")
+    if not isinstance(doc, dict) or doc.get("format") != _FLEET_FORMAT:
+        raise _bad(source, f"no \"format\": \"{_FLEET_FORMAT}\"")
     identity, members = doc.get("identity"), doc.get("members")
     if not isinstance(identity, dict) or not isinstance(members, list):
         raise _bad(source, "no identity or members list")

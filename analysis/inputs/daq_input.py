@@ -24,8 +24,8 @@ __all__ = ["recording_from_run", "load_recordings", "DamagedRecordingError", "da
 class DamagedRecordingError(AnalysisInputError):
     """A recording so damaged (or damaged just where it matters) that the analysis cannot be done."""
 
-ACCELEROMETER_CHANNEL = "accelerometer"
-STRAIN_CHANNEL = "strain"
+_ACCELEROMETER_CHANNEL = "accelerometer"
+_STRAIN_CHANNEL = "strain"
 
 
 def _description(run: Any) -> dict[str, Any]:
@@ -155,8 +155,8 @@ def recording_from_run(run: Any, source: str = "", damage: Any = (), window_read
     events = tuple(Event(float(e.t_s), str(e.kind), dict(e.payload)) for e in sorted(run.events, key=lambda e: e.t_s))
     channels = {name: sig for name in run.sensors if (sig := signal(name)) is not None}
     return Recording(
-        accelerometer_v=channels.get(ACCELEROMETER_CHANNEL),
-        strain_v=channels.get(STRAIN_CHANNEL),
+        accelerometer_v=channels.get(_ACCELEROMETER_CHANNEL),
+        strain_v=channels.get(_STRAIN_CHANNEL),
         tunnel=state,
         events=events,
         description={**_description(run), "run_info": _run_info(run)},

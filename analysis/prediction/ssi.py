@@ -22,7 +22,7 @@ import numpy as np
 
 from analysis.inputs.recording import AnalysisInputError
 
-__all__ = ["Poles", "block_lag_covariances", "block_hankel", "hankel_basis", "poles_at_order"]
+__all__ = ["Poles", "block_lag_covariances", "block_hankel", "hankel_basis", "poles_at_order", "mac"]
 
 
 @dataclass(frozen=True)

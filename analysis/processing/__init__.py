@@ -5,3 +5,5 @@
 LCO/buffeting decision), :mod:`.damping` (damping from the random response), :mod:`.onset` (flutter onset per
 angle).
 """
+
+__all__: list[str] = []

@@ -37,7 +37,7 @@ from scipy import fft as sp_fft
 from scipy import optimize
 
 from analysis.inputs.recording import AnalysisInputError
-from analysis.processing.spectra import _band_gain, _check_record
+from analysis.processing.spectra import band_gain, check_record
 
 __all__ = ["DampingEstimate", "mode_damping", "autocorrelation_damping"]
 
@@ -77,7 +77,7 @@ def _envelope_fit(
     spec: np.ndarray, f: np.ndarray, n: int, fs: float, f_lo: float, f_hi: float, fit_decays: float
 ) -> tuple[float, float, float, float]:
     """(sigma, omega_d, tau0, tau1) from the band's complex autocorrelation."""
-    gain = _band_gain(f, f_lo, f_hi, 0.1)
+    gain = band_gain(f, f_lo, f_hi, 0.1)
     power = np.abs(spec) ** 2 * gain**2
     r = sp_fft.ifft(power)[:n]
     r = r / (n - np.arange(n))
@@ -143,7 +143,7 @@ def autocorrelation_damping(
         If the band does not fit below the Nyquist frequency, the record is too short, or the response does
         not decay (not a damped mode).
     """
-    x = _check_record(x, sample_rate_hz, min_samples=64)
+    x = check_record(x, sample_rate_hz, min_samples=64)
     if not 0.0 < frequency_hz < 0.5 * sample_rate_hz:
         raise AnalysisInputError(f"mode frequency must be in (0, fs/2), got {frequency_hz!r}")
     if fit_decays <= 0.0:

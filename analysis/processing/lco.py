@@ -60,6 +60,7 @@ __all__ = [
     "envelope_trend_statistics",
     "envelope_trend",
     "response_metrics",
+    "RAYLEIGH_ENVELOPE_CV",
 ]
 
 RAYLEIGH_ENVELOPE_CV = math.sqrt(4.0 / math.pi - 1.0)

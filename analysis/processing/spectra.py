@@ -33,6 +33,8 @@ __all__ = [
     "harmonic_ratios",
     "band_power",
     "band_analytic_signal",
+    "band_gain",
+    "check_record",
 ]
 
 
@@ -89,7 +91,7 @@ class SpectralPeak:
     resolution_hz: float
 
 
-def _check_record(x: np.ndarray, sample_rate_hz: float, min_samples: int = 8) -> np.ndarray:
+def check_record(x: np.ndarray, sample_rate_hz: float, min_samples: int = 8) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.ndim != 1:
         raise AnalysisInputError(f"expected a 1-D record, got shape {x.shape}")
@@ -119,7 +121,7 @@ def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float, zero_pad_factor: in
     Spectrum
         ``kind="amplitude"``, ``enbw_hz = 1.5 fs / n``.
     """
-    x = _check_record(x, sample_rate_hz)
+    x = check_record(x, sample_rate_hz)
     if zero_pad_factor < 1:
         raise AnalysisInputError(f"zero_pad_factor must be >= 1, got {zero_pad_factor}")
     n = x.size
@@ -161,7 +163,7 @@ def welch_psd(
     AnalysisInputError
         If the record is shorter than one segment of the asked resolution.
     """
-    x = _check_record(x, sample_rate_hz)
+    x = check_record(x, sample_rate_hz)
     if not 0.0 <= overlap < 1.0:
         raise AnalysisInputError(f"overlap must be in [0, 1), got {overlap}")
     if resolution_hz is None:
@@ -340,7 +342,7 @@ def band_analytic_signal(
     -------
     ndarray of complex, shape (n,)
     """
-    x = _check_record(x, sample_rate_hz)
+    x = check_record(x, sample_rate_hz)
     if not 0.0 < fmin_hz < fmax_hz < 0.5 * sample_rate_hz:
         raise AnalysisInputError(
             f"band [{fmin_hz}, {fmax_hz}] Hz must satisfy 0 < fmin < fmax < fs/2 = {0.5 * sample_rate_hz}"
@@ -349,11 +351,11 @@ def band_analytic_signal(
     nfft = sp_fft.next_fast_len(n)
     spec = sp_fft.fft(x - x.mean(), nfft)
     f = sp_fft.fftfreq(nfft, 1.0 / sample_rate_hz)
-    gain = _band_gain(f, fmin_hz, fmax_hz, taper_fraction)
+    gain = band_gain(f, fmin_hz, fmax_hz, taper_fraction)
     return sp_fft.ifft(2.0 * spec * gain, nfft)[:n]
 
 
-def _band_gain(f: np.ndarray, fmin_hz: float, fmax_hz: float, taper_fraction: float) -> np.ndarray:
+def band_gain(f: np.ndarray, fmin_hz: float, fmax_hz: float, taper_fraction: float) -> np.ndarray:
     """Positive-frequency band gain with raised-cosine edges (0 at negative frequencies)."""
     if not 0.0 <= taper_fraction <= 0.5:
         raise AnalysisInputError(f"taper_fraction must be in [0, 0.5], got {taper_fraction}")

@@ -31,7 +31,7 @@ from analysis.report.figure_data import (dwell_series, dwells_nearest, lco_point
                                          onset_data, subcritical_speed)
 from analysis.report.theory import TheoryData
 
-__all__ = ["FigureData", "figure_data", "lco_comparison_rows", "write_report"]
+__all__ = ["FigureData", "figure_data", "lco_comparison_rows", "write_report", "identification_theory_rows"]
 
 
 @dataclass

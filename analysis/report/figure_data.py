@@ -42,9 +42,11 @@ __all__ = [
     "onset_data",
     "LcoPoints",
     "lco_points",
+    "subcritical_speed",
+    "subcritical_uncertainty",
 ]
 
-SPECTRUM_ZERO_PAD = 8
+_SPECTRUM_ZERO_PAD = 8
 """Zero padding of the figure's FFT: its bins are 1/8 of the unpadded spacing (fs / n) apart, so a tone between bins loses
 at most 0.25 % to scalloping (Hann, a sixteenth of a bin off)."""
 
@@ -139,7 +141,7 @@ def dwell_series(recording: Recording, calibration: Calibration, result: DwellRe
     label = f"alpha = {d.alpha_deg:g} deg, {d.speed_set_mps:.1f} m/s"
     static = result.static_tip_deflection_over_h
     th = TimeHistorySeries(label, t - t[0], x, static, d.speed_set_mps, d.alpha_deg)
-    spec = amplitude_spectrum(x, fs, zero_pad_factor=SPECTRUM_ZERO_PAD)
+    spec = amplitude_spectrum(x, fs, zero_pad_factor=_SPECTRUM_ZERO_PAD)
     k = int(np.argmax(spec.values[1:])) + 1
     m = result.metrics
     sp = SpectrumSeries(label, spec.frequencies_hz, spec.values, float(spec.frequencies_hz[k]), float(spec.values[k]),

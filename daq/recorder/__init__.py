@@ -5,6 +5,8 @@ rejected samples (quarantine), its options and locked MCAP segments (files), its
 Uses :mod:`daq.recording` and :mod:`daq.wire`; never the physics or the analysis.
 """
 
+__all__: list[str] = []
+
 _OLD_MODULE_NAMES = frozenset({"RecorderOptions", "Gap", "SequenceTracker", "SegmentSummary", "RecordingSummary",
                                "Recorder", "segment_path", "existing_segments", "record", "RecorderError"})
 """The public names of the flat layout's ``daq.recorder`` module, which is now this package's ``recorder``."""

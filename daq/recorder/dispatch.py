@@ -29,7 +29,7 @@ from google.protobuf.message import Message
 from daq import wire
 
 from daq.wire import strict_json
-from daq.recorder.files import LIBRARY, RecorderOptions, RecordingSummary, SegmentSummary, _Segment
+from daq.recorder.files import LIBRARY, RecorderOptions, RecordingSummary, SegmentSummary, OpenSegment
 from daq.recorder.intake import Received
 from daq.recorder.quarantine import Quarantine
 from daq.recorder.trust import TrustGate
@@ -105,7 +105,7 @@ class Dispatcher:
         self.trusted = session is None  # offline: write_sample() is the caller's own data
         self.gate = TrustGate(session, options, log, on_reply, clock)
         self.quarantine = Quarantine(options, log)
-        self.segment: _Segment | None = None
+        self.segment: OpenSegment | None = None
         self.segments: list[SegmentSummary] = []
         self.tracker = SequenceTracker()
         self._order = OrderValidator()
@@ -259,7 +259,7 @@ class Dispatcher:
         if parsed.topic == "event":
             self._handle_event(seg, rig, msg)
 
-    def _write_run_info(self, seg: _Segment, key: str, payload: bytes, encoding: str, publish_ns: int,
+    def _write_run_info(self, seg: OpenSegment, key: str, payload: bytes, encoding: str, publish_ns: int,
                         msg: Message) -> None:
         cid = seg.channel(key, wire.RunInfo, encoding)
         seg.write(cid, key, 0, publish_ns, 0, payload)
@@ -274,7 +274,7 @@ class Dispatcher:
                                       media_type="application/toml", data=msg.config_toml.encode("utf-8"))
         self.log(f"daq: run info of {msg.run_id}: node {msg.node!r}, {msg.n_modes} modes")
 
-    def _handle_event(self, seg: _Segment, rig: str, msg: Message) -> None:
+    def _handle_event(self, seg: OpenSegment, rig: str, msg: Message) -> None:
         kind = wire.EventKind.name(msg.kind)
         if kind in ("calibration", "alarm", "run_start", "run_end"):
             seg.metadata(kind, {"rig": rig, "run_id": msg.run_id, "t_s": repr(msg.t_s), "sequence": str(msg.sequence),
@@ -358,8 +358,8 @@ class Dispatcher:
             end_reason=end_reason, foreign=dict(self.quarantine.foreign),
         )
 
-    def _open_segment(self, index: int) -> _Segment:
-        seg = _Segment(segment_path(self.options.out, index), index, self.options)
+    def _open_segment(self, index: int) -> OpenSegment:
+        seg = OpenSegment(segment_path(self.options.out, index), index, self.options)
         seg.opened_monotonic = self._clock()  # the rotation clock is the recorder's
         seg.metadata("recording", {
             "recorder": LIBRARY,

@@ -22,7 +22,15 @@ from daq import wire
 from daq.wire import strict_json
 from daq.recording.sequence import Gap
 
-__all__ = ["LIBRARY", "RecorderError", "RecorderOptions", "SegmentSummary", "RecordingSummary"]
+__all__ = [
+    "LIBRARY",
+    "RecorderError",
+    "RecorderOptions",
+    "SegmentSummary",
+    "RecordingSummary",
+    "OpenSegment",
+    "refuse_if_locked",
+]
 
 LIBRARY = f"vwt-daq (wire schema v{wire.SCHEMA_VERSION})"
 
@@ -178,7 +186,7 @@ def _open_locked(path: Path, force: bool) -> Any:
     return os.fdopen(fd, "wb")
 
 
-def _refuse_if_locked(path: Path) -> None:
+def refuse_if_locked(path: Path) -> None:
     """RecorderError if another recorder holds ``path`` open for writing (checked before opening a session)."""
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -188,7 +196,7 @@ def _refuse_if_locked(path: Path) -> None:
     os.close(fd)
 
 
-class _Segment:
+class OpenSegment:
     """One open MCAP file."""
 
     def __init__(self, path: Path, index: int, options: RecorderOptions) -> None:

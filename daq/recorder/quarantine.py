@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Callable
 
 from daq import wire
-from daq.recorder.files import RecorderOptions, _Segment
+from daq.recorder.files import RecorderOptions, OpenSegment
 from daq.recorder.intake import Received
 
 __all__ = ["QUARANTINE_PAYLOAD_BYTES", "Quarantine"]
@@ -39,17 +39,17 @@ class Quarantine:
         self._bytes = 0
         self._full_logged = False
 
-    def reject(self, seg: _Segment | None, item: Received, why: str) -> None:
+    def reject(self, seg: OpenSegment | None, item: Received, why: str) -> None:
         """``item`` failed validation: counted, and recorded on ``vwt/<rig>/rejected``."""
         self._keep(seg, item, "rejected", why, self.rejected,
                    f"rejected a message on {item.key}: {why} (further ones are counted)")
 
-    def foreign_sample(self, seg: _Segment | None, item: Received, why: str) -> None:
+    def foreign_sample(self, seg: OpenSegment | None, item: Received, why: str) -> None:
         """``item`` is not from the run's node: counted, and recorded on ``vwt/<rig>/foreign``."""
         self._keep(seg, item, "foreign", why, self.foreign,
                    f"foreign message on {item.key}: {why}; recorded apart (further ones are counted)")
 
-    def _keep(self, seg: _Segment | None, item: Received, kind: str, why: str, counts: dict[str, int],
+    def _keep(self, seg: OpenSegment | None, item: Received, kind: str, why: str, counts: dict[str, int],
               warning: str) -> None:
         """Count ``item`` in ``counts`` (warning at the first of its key) and record it on vwt/<rig>/<kind>."""
         if item.key not in counts:
@@ -67,7 +67,7 @@ class Quarantine:
                 pass
         return self.options.rig or "_"
 
-    def _record(self, seg: _Segment | None, item: Received, kind: str, why: str) -> None:
+    def _record(self, seg: OpenSegment | None, item: Received, kind: str, why: str) -> None:
         """Record a foreign or rejected sample on vwt/<rig>/<kind> (within the quarantine byte quota)."""
         if seg is None:
             return

@@ -52,7 +52,7 @@ import zenoh
 
 from daq import wire
 from daq.recorder.dispatch import Dispatcher
-from daq.recorder.files import RecorderError, RecorderOptions, RecordingSummary, SegmentSummary, _refuse_if_locked
+from daq.recorder.files import RecorderError, RecorderOptions, RecordingSummary, SegmentSummary, refuse_if_locked
 from daq.recorder.intake import Intake, Received
 from daq.recording.segments import existing_segments, segment_path
 from daq.recording.sequence import Gap, SequenceTracker
@@ -123,7 +123,7 @@ class Recorder:
             names = ", ".join(str(p) for p in existing[:3]) + (" ..." if len(existing) > 3 else "")
             raise RecorderError(f"refusing to overwrite existing recording file(s) {names} (use --force)")
         for path in existing:
-            _refuse_if_locked(path)
+            refuse_if_locked(path)
         if existing and self.options.force and len(existing) > 1:
             self.log(f"daq: --force: {len(existing)} existing files of {out} will be overwritten as segments "
                      f"are written; older extra segments stay until then")

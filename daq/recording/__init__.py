@@ -5,3 +5,5 @@ go (home).
 
 Uses only :mod:`daq.wire` below it; never the physics, the analysis, scipy or matplotlib.
 """
+
+__all__: list[str] = []

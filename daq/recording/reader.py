@@ -54,7 +54,7 @@ from daq.recording.sequence import declared_block_samples, gaps_in, malformed_bl
 from daq.recording.validation import invalid_reason, nonfinite_reason
 from daq.recording.message_stream import (ALL_KINDS, iter_chunk_messages, iter_messages, iter_raw_messages,
                                           open_recording_file)
-from daq.recording.types import (_STATE_FIELDS, EventRecord, McapRecording, Run, SensorChannel, StateChannel,
+from daq.recording.types import (STATE_FIELDS, EventRecord, McapRecording, Run, SensorChannel, StateChannel,
                                  TruthChannel)
 
 __all__ = [
@@ -355,7 +355,7 @@ class _StateAcc:
         idx = _order(seq.tolist())
         idx = idx[_forward_only(a[idx, 1], False, topic)]
         a, seq = a[idx], seq[idx]
-        cols = {name: a[:, i + 1] for i, name in enumerate(_STATE_FIELDS)}
+        cols = {name: a[:, i + 1] for i, name in enumerate(STATE_FIELDS)}
         return StateChannel(**cols, run_state=a[:, 8].astype(np.int64), segment_id=a[:, 9].astype(np.int64),
                             sequence=seq, gaps=gaps_in(topic, run_id, seq, cols["t_s"]), estop_latched=a[:, 10] != 0.0)
 

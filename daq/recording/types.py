@@ -16,7 +16,15 @@ from daq import wire
 from daq.recording.mcapfile import Damage
 from daq.recording.sequence import Gap, gaps_in
 
-__all__ = ["SensorChannel", "TruthChannel", "StateChannel", "EventRecord", "Run", "McapRecording"]
+__all__ = [
+    "SensorChannel",
+    "TruthChannel",
+    "StateChannel",
+    "EventRecord",
+    "Run",
+    "McapRecording",
+    "STATE_FIELDS",
+]
 
 
 @dataclass
@@ -119,7 +127,7 @@ class TruthChannel:
         return int(self.q_modal.shape[1])
 
 
-_STATE_FIELDS = ("t_s", "speed_set_mps", "speed_mps", "alpha_deg", "air_density_kg_m3", "turbulence_intensity",
+STATE_FIELDS = ("t_s", "speed_set_mps", "speed_mps", "alpha_deg", "air_density_kg_m3", "turbulence_intensity",
                  "turbulence_length_scale_m")
 
 

@@ -68,7 +68,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from daq._lazy import lazy_face
+from daq.faces import lazy_face
 
 if TYPE_CHECKING:
     from daq.wire.commands import (COMMAND_PARAMS, INTERLOCK_ERROR, CommandError, decode_command, decode_reply,
@@ -183,6 +183,7 @@ __all__ = [
     "encode_reply_ok",
     "encode_reply_error",
     "decode_reply",
+    "PUBLISHER_QOS",
 ]
 
 PUBLISHER_QOS: dict[str, str] = {"congestion_control": "BLOCK", "reliability": "RELIABLE"}

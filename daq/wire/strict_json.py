@@ -29,8 +29,20 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["to_jsonable", "dumps", "dump", "JsonInputError", "MAX_FILE_BYTES", "MAX_DEPTH", "loads_bounded",
-           "read_regular_file", "load_file"]
+__all__ = [
+    "to_jsonable",
+    "dumps",
+    "dump",
+    "JsonInputError",
+    "MAX_FILE_BYTES",
+    "MAX_DEPTH",
+    "loads_bounded",
+    "read_regular_file",
+    "load_file",
+    "loads",
+    "DuplicateKeyError",
+    "unique_object_pairs",
+]
 
 MAX_FILE_BYTES = 16 * 1024 * 1024
 """Default bound on a JSON file read, bytes (the product's largest, a theory data set, is ~100 kB)."""

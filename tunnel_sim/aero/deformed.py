@@ -22,11 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from tunnel_sim.aero.kernel import CUTOFF, assemble_rings
 from tunnel_sim.aero.lattice import VortexLattice
 from tunnel_sim.aero.uvlm import DiscreteVortexSystem, build_vortex_system
+from tunnel_sim.arrays import Array
 
 __all__ = [
     "segment_velocity_3d",
@@ -38,7 +38,6 @@ __all__ = [
     "deformed_steady_influence",
 ]
 
-Array = NDArray[np.float64]
 _FOUR_PI = 4.0 * np.pi
 
 

@@ -145,7 +145,7 @@ def rom_error_study(system, ras=(1, 2, 3, 5, 7, 11, 15, 23, 31), thetas=(0.02, 0
     return res
 
 
-def plot_lift_slope(study: dict[str, Any], path: Path) -> Path:
+def _plot_lift_slope(study: dict[str, Any], path: Path) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
     n = np.array(study["n"], float)
@@ -165,7 +165,7 @@ def plot_lift_slope(study: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def plot_wagner(study: dict[str, Any], path: Path) -> Path:
+def _plot_wagner(study: dict[str, Any], path: Path) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.5, 4))
     smax = max(c["s"][-1] for c in study["cases"])
@@ -185,7 +185,7 @@ def plot_wagner(study: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def plot_theodorsen(study: dict[str, Any], path: Path) -> Path:
+def _plot_theodorsen(study: dict[str, Any], path: Path) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 5))
     c = study["theodorsen"]
@@ -203,7 +203,7 @@ def plot_theodorsen(study: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def plot_rom_error(study: dict[str, Any], path: Path) -> Path:
+def _plot_rom_error(study: dict[str, Any], path: Path) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.semilogy(study["ra"], study["with_correction"], "o-", label="with static correction")
@@ -229,13 +229,13 @@ def write_report_figures(out_dir: str | Path, planform: PlanformConfig, aero: Ae
     eig = aero_eigen(s)
     files = [str(p) for p in plot_eigenvalues(eig, out, root_chord_m=lat.root_chord_m)]
     ls = lift_slope_study(planform)
-    files.append(str(plot_lift_slope(ls, out / "aero_lift_slope.png")))
+    files.append(str(_plot_lift_slope(ls, out / "aero_lift_slope.png")))
     wg = wagner_study(aspect_ratios)
-    files.append(str(plot_wagner(wg, out / "aero_wagner.png")))
+    files.append(str(_plot_wagner(wg, out / "aero_wagner.png")))
     th = theodorsen_study(aspect_ratios)
-    files.append(str(plot_theodorsen(th, out / "aero_theodorsen.png")))
+    files.append(str(_plot_theodorsen(th, out / "aero_theodorsen.png")))
     re = rom_error_study(s, eig=eig)
-    files.append(str(plot_rom_error(re, out / "aero_rom_error.png")))
+    files.append(str(_plot_rom_error(re, out / "aero_rom_error.png")))
     return {
         "files": files,
         "lift_slope": ls,

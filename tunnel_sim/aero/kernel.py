@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["CUTOFF", "segment_w", "semi_infinite_w", "ring_w"]
+__all__ = ["CUTOFF", "segment_w", "semi_infinite_w", "ring_w", "assemble_rings"]
 
 CUTOFF = 1e-10
 _FOUR_PI = 4.0 * np.pi

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
 from tunnel_sim.aero.kernel import CUTOFF
+from tunnel_sim.arrays import Array
 
 __all__ = ["ring_normal_influence_compiled"]
 
-Array = NDArray[np.float64]
 _INV_FOUR_PI = 1.0 / (4.0 * np.pi)
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["peer_lift_slope"]
+
 
 def _segment_velocity(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """3D velocity at points p (n,3) of unit segments a->b (m,3); returns (n, m, 3)."""

@@ -51,6 +51,7 @@ from tunnel_sim.aero.kernel import ring_w
 from tunnel_sim.aero.lattice import build_lattice
 from tunnel_sim.aero.uvlm import DiscreteVortexSystem, build_vortex_system
 from tunnel_sim.config import AeroConfig, PlanformConfig
+from tunnel_sim.arrays import Array
 
 __all__ = [
     "LeadingEdgeVortexModel",
@@ -64,7 +65,6 @@ __all__ = [
     "rigid_lift_coefficient",
 ]
 
-Array = NDArray[np.float64]
 
 
 def polhamus_lift_coefficient(alpha_rad: Array | float, k_p: float, k_v: float) -> Array:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from daq._lazy import lazy_face
+from daq.faces import lazy_face
 
 if TYPE_CHECKING:
     from tunnel_sim.aeroelastic.solvers.flutter import FlutterPoint, find_flutter, find_flutter_refined, growth_rate

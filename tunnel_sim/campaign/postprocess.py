@@ -33,7 +33,16 @@ from tunnel_sim.campaign.processes import python_module_command, run_checked, ru
 if TYPE_CHECKING:
     from tunnel_sim.config import SimConfig
 
-__all__ = ["ANALYSIS_JOBS", "compute_theory", "summary_rows", "format_summary"]
+__all__ = [
+    "ANALYSIS_JOBS",
+    "compute_theory",
+    "summary_rows",
+    "format_summary",
+    "run_step",
+    "write_summary",
+    "theory_lco_model",
+    "post_process",
+]
 
 ANALYSIS_JOBS = 2
 """Analysis processes run at a time (the two cores the campaign is sized for; each is single-threaded)."""
@@ -85,12 +94,12 @@ def _step(result: "CampaignResult", name: str, fn: Callable[[], Any], log: Calla
     of the others with it. Returns the step's value, or None when it failed or was skipped.
     """
     missing = [n for n in needs if result.step_status(n) != "ok"]
-    outcome, value = _run_step(name, fn, log, log_path=log_path, missing=missing, optional=optional)
+    outcome, value = run_step(name, fn, log, log_path=log_path, missing=missing, optional=optional)
     result.steps.append(outcome)
     return value
 
 
-def _run_step(name: str, fn: Callable[[], Any], log: Callable[[str], None], *, log_path: Path | None = None,
+def run_step(name: str, fn: Callable[[], Any], log: Callable[[str], None], *, log_path: Path | None = None,
               missing: Sequence[str] = (), optional: bool = False) -> tuple[StepOutcome, Any]:
     """:func:`_step` without the bookkeeping: the step's outcome and value (None unless ok); ``missing`` names
     the prerequisites that did not succeed (then the step is skipped)."""
@@ -140,7 +149,7 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
             return run_checked(cmd, log_path, what)
 
     cal_log = where / "analysis-calibrate.log"
-    cal_outcome, _ = _run_step(f"calibrate:{rig}", lambda: checked(analysis + ["calibrate", str(recording), "--out",
+    cal_outcome, _ = run_step(f"calibrate:{rig}", lambda: checked(analysis + ["calibrate", str(recording), "--out",
                                                                                  str(cal)] + sel,
                                                                       cal_log, f"analysis calibrate ({rig})"),
                                log, log_path=cal_log)
@@ -155,7 +164,7 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
     if theory_dir is not None:
         report_cmd += ["--theory", str(theory_dir)]
     started_at = time.time()
-    report_outcome, _ = _run_step(f"report:{rig}", lambda: checked(report_cmd, report_log,
+    report_outcome, _ = run_step(f"report:{rig}", lambda: checked(report_cmd, report_log,
                                                                     f"analysis report ({rig})"),
                                   log, log_path=report_log, missing=missing)
     flutter_json = None
@@ -206,7 +215,7 @@ class _Replays:
             cmd += ["--calibration", str(calibration), "--physical-only"]
         with self._lock:
             self._futures[rig] = self._pool.submit(
-                _run_step, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), self._log,
+                run_step, f"replay:{rig}", lambda: run_checked(cmd, replay_log, f"daq replay ({rig})"), self._log,
                 log_path=replay_log, optional=True)
 
     def cancel(self) -> None:
@@ -228,7 +237,7 @@ class _Replays:
                 result.rrd = self._wheres[rig] / "campaign.rrd"
 
 
-def _write_summary(out: Path, result: "CampaignResult") -> None:
+def write_summary(out: Path, result: "CampaignResult") -> None:
     """summary.json: onset per angle, timings, notes, and which steps succeeded (strict JSON)."""
     doc = {"summary": result.summary, "timings_s": result.timings_s, "notes": result.notes,
            "steps": [s.as_dict() for s in result.steps],
@@ -260,12 +269,12 @@ def compute_theory(config: "SimConfig | Path | str | None", alphas_deg: Sequence
                           point_m=[acc.x_m, acc.y_m], point_label="accelerometer", sweep_model=flutter_model)
 
 
-def _theory_lco_model(opts: "CampaignOptions") -> str:
+def theory_lco_model(opts: "CampaignOptions") -> str:
     """The theory's LCO aerodynamics: the nodes' model unless the options name another."""
     return opts.model if opts.theory_lco_model is None else opts.theory_lco_model
 
 
-def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: Path,
+def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: Path,
                   log: Callable[[str], None], theory: BackgroundCall | None = None) -> None:
     """Theory, then per rig calibrate -> flutter -> report, then summary.json; the optional .rrd last.
 
@@ -305,7 +314,7 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
             else:
                 log("campaign: computing the theory for the flown angles and speeds ...")
                 data = compute_theory(opts.config, plan.alphas_deg, plan.speeds_mps, opts.theory_flutter_model,
-                                      _theory_lco_model(opts))
+                                      theory_lco_model(opts))
             write_theory_outputs(data, out / "theory")
             return data
 
@@ -349,11 +358,11 @@ def _post_process(opts: "CampaignOptions", result: "CampaignResult", recording: 
                 row["theory_lco_model"] = (theory_data or {}).get("lco_model")
                 row["lco"] = [d for d in comparison if abs(d.get("alpha_deg", math.inf) - row["alpha_deg"]) < 1e-6]
                 result.summary.append({"rig": rig, **row})
-    _write_summary(out, result)
+    write_summary(out, result)
     if replays is None:
         return
     # the optional step: the replays started beside the analysis; what is left of them after it
     t0 = time.perf_counter()
     replays.finish(result)
     result.timings_s["replay"] = time.perf_counter() - t0
-    _write_summary(out, result)
+    write_summary(out, result)

@@ -19,7 +19,16 @@ from typing import Any, Callable, Sequence
 
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions
 
-__all__ = ["free_tcp_endpoint", "run_id_of", "python_module_command", "run_checked"]
+__all__ = [
+    "free_tcp_endpoint",
+    "run_id_of",
+    "python_module_command",
+    "run_checked",
+    "Processes",
+    "check_processes",
+    "follow_run",
+    "stop_processes",
+]
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
@@ -109,7 +118,7 @@ def run_checked(cmd: list[str], log: Path, what: str, timeout_s: float = 1800.0)
     return proc
 
 
-class _Processes:
+class Processes:
     """The campaign's processes: one tunnel node per rig and one DAQ node, with their log files."""
 
     def __init__(self, opts: CampaignOptions, out: Path, recording: Path) -> None:
@@ -173,7 +182,7 @@ class _Processes:
             fh.close()
 
 
-def _check_processes(procs: _Processes, deadline: float) -> tuple[str | None, bool]:
+def check_processes(procs: Processes, deadline: float) -> tuple[str | None, bool]:
     """One look at the processes: ``(failure message or None, finished)``."""
     opts = procs.opts
     daq = procs.daq
@@ -198,7 +207,7 @@ def _check_processes(procs: _Processes, deadline: float) -> tuple[str | None, bo
     return None, False
 
 
-def _follow(procs: _Processes, opts: CampaignOptions,
+def follow_run(procs: Processes, opts: CampaignOptions,
             log: Callable[[str], None]) -> tuple[str | None, bool, float]:
     """Follow the run on the tunnel-state channel until it ends: ``(failure, interrupted, sim time reached)``."""
     from tqdm import tqdm
@@ -215,7 +224,7 @@ def _follow(procs: _Processes, opts: CampaignOptions,
             if n_now != bar.n:
                 bar.set_postfix_str(progress.describe(), refresh=False)
                 bar.update(n_now - bar.n)
-            failure, finished = _check_processes(procs, deadline)
+            failure, finished = check_processes(procs, deadline)
             if finished:
                 break
             time.sleep(0.2)
@@ -230,7 +239,7 @@ def _follow(procs: _Processes, opts: CampaignOptions,
     return failure, interrupted, t_reached
 
 
-def _stop(procs: _Processes, opts: CampaignOptions, failure: str | None, interrupted: bool) -> str | None:
+def stop_processes(procs: Processes, opts: CampaignOptions, failure: str | None, interrupted: bool) -> str | None:
     """Stop what still runs: the nodes first (their run ends), then the recorder finalises its file."""
     for p in procs.nodes.values():
         if p.poll() is None:

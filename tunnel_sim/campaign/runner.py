@@ -24,9 +24,9 @@ from daq.wire import strict_json
 from tunnel_sim.campaign.background import BackgroundCall
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
 from tunnel_sim.campaign.plan import campaign_script, planned_dwells
-from tunnel_sim.campaign.postprocess import (_post_process, _theory_lco_model, _write_summary, compute_theory,
+from tunnel_sim.campaign.postprocess import (post_process, theory_lco_model, write_summary, compute_theory,
                                              format_summary, summary_rows)
-from tunnel_sim.campaign.processes import _follow, _Processes, _stop, free_tcp_endpoint
+from tunnel_sim.campaign.processes import follow_run, Processes, stop_processes, free_tcp_endpoint
 
 __all__ = ["CampaignOptions", "CampaignResult", "CampaignError", "StepOutcome", "run_campaign", "free_tcp_endpoint",
            "summary_rows", "format_summary", "compute_theory"]
@@ -36,8 +36,8 @@ def run_campaign(opts: CampaignOptions, log: Callable[[str], None] = print) -> C
     """Carry out a campaign; see the module docstring.
 
     The steps: :func:`_prepare` the output folder and the script, :func:`_start` the nodes and the DAQ,
-    :func:`_follow` the run to its end (or a failure, or Ctrl-C), :func:`_stop` what still runs, then
-    :func:`_post_process` (theory, calibrate, flutter, report, summary, the optional .rrd).
+    :func:`follow_run` the run to its end (or a failure, or Ctrl-C), :func:`stop_processes` what still runs, then
+    :func:`post_process` (theory, calibrate, flutter, report, summary, the optional .rrd).
 
     Raises
     ------
@@ -49,7 +49,7 @@ def run_campaign(opts: CampaignOptions, log: Callable[[str], None] = print) -> C
     result, script_path = _prepare(opts)
     # the theory needs only the plan and the configuration: computed in its own process while the nodes fly
     theory = (BackgroundCall(compute_theory, opts.config, opts.plan.alphas_deg, opts.plan.speeds_mps,
-                             opts.theory_flutter_model, _theory_lco_model(opts)) if opts.theory and opts.analysis else None)
+                             opts.theory_flutter_model, theory_lco_model(opts)) if opts.theory and opts.analysis else None)
     try:
         return _fly_and_process(opts, result, script_path, theory, log)
     finally:
@@ -61,14 +61,14 @@ def _fly_and_process(opts: CampaignOptions, result: CampaignResult, script_path:
                      theory: BackgroundCall | None, log: Callable[[str], None]) -> CampaignResult:
     """The run (start, follow, stop the nodes and the DAQ), then the post-processing."""
     t_start = time.perf_counter()
-    procs = _Processes(opts, result.out_dir, result.recording)
+    procs = Processes(opts, result.out_dir, result.recording)
     t_reached = 0.0
     failure: str | None = None
     interrupted = False
     try:
         procs.start(script_path, log)
-        failure, interrupted, t_reached = _follow(procs, opts, log)
-        failure = _stop(procs, opts, failure, interrupted)
+        failure, interrupted, t_reached = follow_run(procs, opts, log)
+        failure = stop_processes(procs, opts, failure, interrupted)
     finally:
         procs.close()
     result.timings_s["run"] = time.perf_counter() - t_start
@@ -85,9 +85,9 @@ def _fly_and_process(opts: CampaignOptions, result: CampaignResult, script_path:
             return result
     result.completed = not interrupted
     if not opts.analysis:  # fly and record only (a fleet member whose analysis is done by the merge)
-        _write_summary(result.out_dir, result)
+        write_summary(result.out_dir, result)
         return result
-    _post_process(opts, result, result.recording, log, theory)
+    post_process(opts, result, result.recording, log, theory)
     return result
 
 

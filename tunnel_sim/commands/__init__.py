@@ -3,3 +3,5 @@
 Shared helpers for the subcommands live in :mod:`tunnel_sim.commands._common` (modules whose name
 starts with an underscore are not subcommands).
 """
+
+__all__: list[str] = []

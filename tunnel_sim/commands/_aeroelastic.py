@@ -6,8 +6,17 @@ import argparse
 import math
 import sys
 
-from daq.wire import arguments
 from tunnel_sim.commands._common import add_config_argument, config_from_args
+
+__all__ = [
+    "add_model_arguments",
+    "check_alpha",
+    "check_speed",
+    "check_zeta",
+    "setup_from_args",
+    "add_point_argument",
+    "resolve_point",
+]
 
 
 def add_model_arguments(p: argparse.ArgumentParser, default_model: str = "full") -> None:
@@ -46,18 +55,6 @@ def setup_from_args(args: argparse.Namespace):
     cfg = config_from_args(args)
     print("tunnel-sim: building the plate modes (cached) and the vortex lattice ...", file=sys.stderr, flush=True)
     return build_setup(cfg, rom_source=rom_source_from_environment())
-
-
-def parse_list(text: str, what: str) -> list[float]:
-    """``"0,1,2"`` -> [0, 1, 2]; ``"10:52:2"`` -> 10, 12, ..., 52 (inclusive), finite, bounded in number.
-
-    The shared parser :func:`daq.wire.arguments.parse_values`; an unusable text exits with status 2 and one line.
-    """
-    try:
-        return list(arguments.parse_values(text, what))
-    except arguments.ArgumentRangeError as exc:
-        print(f"tunnel-sim: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
 
 
 def add_point_argument(p: argparse.ArgumentParser) -> None:

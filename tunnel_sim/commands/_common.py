@@ -10,6 +10,19 @@ from daq.wire import arguments, strict_json
 from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import load_config
 
+__all__ = [
+    "add_config_argument",
+    "config_from_args",
+    "plan_from_args",
+    "print_json",
+    "SPEED_LIMIT_MPS",
+    "SIMULATED_LIMIT_S",
+    "WALL_LIMIT_S",
+    "speeds_type",
+    "alphas_type",
+    "duration_type",
+]
+
 
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--config FILE`` (TOML; ``-`` reads standard input; the paper's defaults when absent)."""
@@ -56,7 +69,7 @@ def print_json(obj: Any) -> None:
 SPEED_LIMIT_MPS = 300.0
 """Largest speed any command accepts, m/s (the incompressible lattice; a tunnel's own limit is lower)."""
 
-ALPHA_LIMIT_DEG = 10.0
+_ALPHA_LIMIT_DEG = 10.0
 """Largest |alpha0| any command accepts, deg (the plate's von Karman range)."""
 
 SIMULATED_LIMIT_S = 3600.0
@@ -72,8 +85,8 @@ def speeds_type(what: str = "--speeds"):
 
 
 def alphas_type(what: str = "--alphas"):
-    """``argparse`` type of an angle list or range: finite, in [-ALPHA_LIMIT_DEG, ALPHA_LIMIT_DEG] deg."""
-    return arguments.values_type(what, -ALPHA_LIMIT_DEG, ALPHA_LIMIT_DEG, unit="deg")
+    """``argparse`` type of an angle list or range: finite, in [-_ALPHA_LIMIT_DEG, _ALPHA_LIMIT_DEG] deg."""
+    return arguments.values_type(what, -_ALPHA_LIMIT_DEG, _ALPHA_LIMIT_DEG, unit="deg")
 
 
 def duration_type(what: str = "--duration", limit_s: float = SIMULATED_LIMIT_S):

@@ -10,6 +10,8 @@ import numpy as np
 
 from tunnel_sim.commands._common import add_config_argument, config_from_args, print_json
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("aero", help="vortex-lattice lift slope (steady), aerodynamic eigenvalues, report figures")

@@ -23,6 +23,8 @@ from daq.wire import strict_json
 from tunnel_sim.commands._common import WALL_LIMIT_S, duration_type
 from daq.wire.session import DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args, open_session
 
+__all__ = ["add_parser", "run", "send_command"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cmd", help="send a command to a running tunnel node (prints a one-line answer)",
@@ -59,7 +61,7 @@ def send_command(session, rig: str, payload: bytes, timeout_s: float) -> dict | 
     return query_node(session, rig, payload, timeout_s)
 
 
-def one_line(action: str, reply: dict) -> str:
+def _one_line(action: str, reply: dict) -> str:
     """The answer in one line: ``accepted ACTION: <state summary>`` or the node's error text."""
     from tunnel_sim.client.state import RigState, StateError
 
@@ -104,5 +106,5 @@ def run(args: argparse.Namespace) -> int:
         error = f"no reply from vwt/{args.rig}/cmd within {args.timeout:g} s"
         print(strict_json.dumps({"ok": False, "error": error}) if args.json else error)
         return 3
-    print(strict_json.dumps(reply, indent=2, sort_keys=True) if args.json else one_line(args.action or "raw", reply))
+    print(strict_json.dumps(reply, indent=2, sort_keys=True) if args.json else _one_line(args.action or "raw", reply))
     return 0 if reply["ok"] else 1

@@ -7,6 +7,8 @@ import argparse
 from tunnel_sim.commands._common import add_config_argument, config_from_args
 from tunnel_sim.config_toml import dump_toml
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("config", help="print the configuration (defaults or --config) as TOML")

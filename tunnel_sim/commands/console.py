@@ -19,7 +19,9 @@ import threading
 from daq.wire.session import DEFAULT_ENDPOINT, SessionConfigError, add_session_arguments, config_from_args, open_session
 from tunnel_sim.commands._common import WALL_LIMIT_S, duration_type
 
-DEFAULT_PORT = 8470
+__all__ = ["add_parser", "run"]
+
+_DEFAULT_PORT = 8470
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -30,7 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rig", default="default", help="rig name (default: default)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; anything else "
                    "needs --tls-cert, --tls-key and --login)")
-    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT}; 0: any free port)")
+    p.add_argument("--port", type=int, default=_DEFAULT_PORT, help=f"port (default {_DEFAULT_PORT}; 0: any free port)")
     p.add_argument("--calibration", metavar="CAL.json", default=None, help="an 'analysis calibrate' file: the "
                    "accelerometer in m/s and the strain gauge as tip deflection")
     p.add_argument("--tls-cert", metavar="PEM", default=None, help="TLS certificate (required off loopback)")
@@ -66,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     from tunnel_sim.client import Tunnel
     from tunnel_sim.console.live import RigFeed
-    from tunnel_sim.console.server import ConsoleSecurityError, ConsoleServer, _is_loopback_host
+    from tunnel_sim.console.server import ConsoleSecurityError, ConsoleServer, is_loopback_host
     from tunnel_sim.console.signals import CalibrationFileError, load_calibration_factors
 
     def fail(message: str) -> int:
@@ -83,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         wire.validate_name(args.rig)
     except ValueError as exc:
         return fail(str(exc))
-    loopback = _is_loopback_host(args.host)
+    loopback = is_loopback_host(args.host)
     ssl_context, credentials = None, None
     try:
         calibration = load_calibration_factors(args.calibration) if args.calibration else None

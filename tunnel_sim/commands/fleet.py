@@ -9,6 +9,8 @@ from pathlib import Path
 from tunnel_sim.commands._common import (SIMULATED_LIMIT_S, WALL_LIMIT_S, alphas_type, duration_type, plan_from_args,
                                         speeds_type)
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(

@@ -19,12 +19,14 @@ from daq.wire import arguments
 from tunnel_sim.commands._aeroelastic import add_model_arguments, check_alpha, check_zeta, setup_from_args
 from tunnel_sim.commands._common import SPEED_LIMIT_MPS, print_json, speeds_type
 
-DEFAULT_MAX_FREQUENCY_HZ = 60.0
+__all__ = ["add_parser", "run"]
+
+_DEFAULT_MAX_FREQUENCY_HZ = 60.0
 """Upper end of the default search band, Hz: above the bending-torsion flutter of the paper (20-26 Hz, modes
 1-3 at 7.8, 31 and 35 Hz in vacuo) and below the fourth mode (74 Hz)."""
 
 
-def parse_max_frequency(text: str) -> float | None:
+def _parse_max_frequency(text: str) -> float | None:
     """``--max-frequency``: a positive finite frequency in Hz, or ``none`` for all roots."""
     if text.strip().lower() in ("none", "all", "inf"):
         return None
@@ -42,8 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_model_arguments(p)
     p.add_argument("--alpha", type=float, default=0.0, help="root angle of attack, deg (default 0)")
     p.add_argument("--range", type=arguments.interval_type("--range", 0.0, SPEED_LIMIT_MPS, lo_open=True, unit="m/s"), default="5:150", help="speed search range LO:HI, m/s (default 5:150)")
-    p.add_argument("--max-frequency", default=f"{DEFAULT_MAX_FREQUENCY_HZ:g}", metavar="HZ",
-                   help=f"follow only roots below HZ (default {DEFAULT_MAX_FREQUENCY_HZ:g}; 'none': all roots). "
+    p.add_argument("--max-frequency", default=f"{_DEFAULT_MAX_FREQUENCY_HZ:g}", metavar="HZ",
+                   help=f"follow only roots below HZ (default {_DEFAULT_MAX_FREQUENCY_HZ:g}; 'none': all roots). "
                    "The growing roots left out are reported")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--sweep", action="store_true", help="also track the structural roots over a speed grid")
@@ -58,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_alpha(args.alpha)
     check_zeta(args.zeta)
-    max_frequency_hz = parse_max_frequency(args.max_frequency)
+    max_frequency_hz = _parse_max_frequency(args.max_frequency)
     lo_hi = args.range
     setup = setup_from_args(args)
     print(f"tunnel-sim: searching for flutter ({args.model} aerodynamics) ...", file=sys.stderr, flush=True)

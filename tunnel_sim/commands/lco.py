@@ -12,6 +12,8 @@ from tunnel_sim.commands._aeroelastic import (add_model_arguments, add_point_arg
                                              resolve_point, setup_from_args)
 from tunnel_sim.commands._common import duration_type, print_json
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("lco", help="limit-cycle amplitude, mean, frequency and harmonics by time marching")

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from tunnel_sim.commands._common import add_config_argument, config_from_args, print_json
 
+__all__ = ["add_parser", "run", "PAPER_TABLE3_HZ", "load_model"]
+
 PAPER_TABLE3_HZ = (7.54, 30.00, 34.58, 71.35, 86.18, 109.39, 136.26, 148.23, 156.82, 186.56)
 
 
@@ -20,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def progress_printer(stream=None):
+def _progress_printer(stream=None):
     """A build-progress callback printing ``stage ... percent`` lines on ``stream`` (default stderr)."""
 
     def report(stage: str, fraction: float) -> None:
@@ -35,11 +37,11 @@ def load_model(cfg, no_cache: bool = False):
     from tunnel_sim.structure import build_structural_model, load_structural_model
 
     if no_cache:
-        return build_structural_model(cfg, progress=progress_printer())
-    return load_structural_model(cfg, progress=progress_printer())
+        return build_structural_model(cfg, progress=_progress_printer())
+    return load_structural_model(cfg, progress=_progress_printer())
 
 
-def plot_modes(model, out_dir: str | Path) -> list[Path]:
+def _plot_modes(model, out_dir: str | Path) -> list[Path]:
     """Save one PNG per mode (filled contours of phi over the planform); returns the paths."""
     import matplotlib
 
@@ -76,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(cfg, args.no_cache)
     freqs = model.frequencies_hz
     if args.plot:
-        paths = plot_modes(model, args.plot)
+        paths = _plot_modes(model, args.plot)
         print(f"saved {len(paths)} mode plots in {args.plot}", file=sys.stderr)
     if args.json:
         print_json({"frequencies_hz": freqs, "mesh": model.mesh_info})

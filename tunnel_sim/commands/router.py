@@ -18,6 +18,8 @@ import threading
 
 from tunnel_sim.commands._common import WALL_LIMIT_S, duration_type
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("router", help="run a Zenoh router (relay between nodes that cannot reach each other)")

@@ -30,9 +30,11 @@ from daq.wire.session import (DEFAULT_ENDPOINT, SessionConfigError, add_session_
 from tunnel_sim.commands._common import WALL_LIMIT_S, add_config_argument, duration_type
 from tunnel_sim.commands._common import config_from_args as sim_config_from_args
 
-DEFAULT_NODE_NAME = "tunnel"
-EXIT_RIG_IN_USE = 4
-CONNECT_WAIT_S = 2.0
+__all__ = ["add_parser", "run"]
+
+_DEFAULT_NODE_NAME = "tunnel"
+_EXIT_RIG_IN_USE = 4
+_CONNECT_WAIT_S = 2.0
 """With connect endpoints, wait up to this long (wall s) for a connection before asking who holds the rig."""
 
 
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         print("tunnel-sim run: --seed must be >= 0", file=sys.stderr)
         return 2
     explicit_node = args.node_name is not None
-    node_name = args.node_name if explicit_node else DEFAULT_NODE_NAME
+    node_name = args.node_name if explicit_node else _DEFAULT_NODE_NAME
     try:
         wire.validate_name(args.rig)
         wire.validate_name(node_name, "node")
@@ -113,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         if args.connect or args.zenoh_config:
-            wait_for_connection(session, CONNECT_WAIT_S)
+            wait_for_connection(session, _CONNECT_WAIT_S)
         check_rig_free(session, args.rig, node_name, explicit_node)  # before the model is built: fail fast
         t0 = time.perf_counter()
         print(f"tunnel-sim run: building the {args.model or cfg.node.aero_model} model ...", file=sys.stderr, flush=True)
@@ -127,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     except RigInUse as exc:
         session.close()
         print(f"tunnel-sim run: {exc}", file=sys.stderr)
-        return EXIT_RIG_IN_USE
+        return _EXIT_RIG_IN_USE
     except ValueError as exc:
         session.close()
         print(f"tunnel-sim run: {exc}", file=sys.stderr)

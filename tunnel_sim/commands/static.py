@@ -8,6 +8,8 @@ import math
 from tunnel_sim.commands._common import add_config_argument, config_from_args, print_json
 from tunnel_sim.config import ConfigError
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("static", help="static equilibrium under a gravity load and the tangent frequencies")

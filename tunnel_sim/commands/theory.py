@@ -9,6 +9,8 @@ from tunnel_sim.commands._aeroelastic import add_model_arguments, add_point_argu
 from tunnel_sim.commands._common import alphas_type, duration_type, speeds_type
 from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("theory", help="flutter boundary and LCO maps over angles and speeds (JSON + PNG)")

@@ -20,3 +20,5 @@ request is refused; a command while the node is gone is refused at once, never q
 Rooms: :mod:`~tunnel_sim.console.signals` (pure: units and the oscillation), :mod:`~tunnel_sim.console.live`
 (the Zenoh subscriptions and the snapshot), :mod:`~tunnel_sim.console.server` (HTTP), ``static/`` (the page).
 """
+
+__all__: list[str] = []

@@ -25,7 +25,7 @@ from tunnel_sim.config_toml import config_from_dict
 
 __all__ = ["RigFeed"]
 
-PLOT_POINTS = 600
+_PLOT_POINTS = 600
 """Points per drawn signal (the last ``plot_s`` seconds, decimated by taking every k-th sample)."""
 
 
@@ -187,7 +187,7 @@ class RigFeed:
             # the velocity amplitude over 2 pi f: the displacement amplitude at the sensor, mm
             text += f" ({osc.amplitude / (2.0 * math.pi * osc.frequency_hz):.3g} mm at the sensor)"
         shown = t >= t[-1] - self.plot_s
-        step = max(1, int(math.ceil(shown.sum() / PLOT_POINTS)))
+        step = max(1, int(math.ceil(shown.sum() / _PLOT_POINTS)))
         return {"label": label, "unit": unit, "t_s": t[shown][::step].round(5).tolist(),
                 "values": values[shown][::step].tolist(), "oscillation": text,
                 "oscillating": osc.present, "oscillation_kind": osc.kind, "window_s": float(window.size / fs)}

@@ -33,7 +33,13 @@ from daq.wire.session import is_loopback_endpoint
 from tunnel_sim.client import NoReply, Refused, Tunnel, TunnelError
 from tunnel_sim.console.live import RigFeed
 
-__all__ = ["ConsoleServer", "ConsoleSecurityError", "MAX_BODY_BYTES", "STREAM_INTERVAL_S"]
+__all__ = [
+    "ConsoleServer",
+    "ConsoleSecurityError",
+    "MAX_BODY_BYTES",
+    "STREAM_INTERVAL_S",
+    "is_loopback_host",
+]
 
 MAX_BODY_BYTES = 4096
 """Largest command request body, bytes."""
@@ -59,7 +65,7 @@ class ConsoleSecurityError(ValueError):
     """The console was asked to listen beyond loopback without TLS and a login."""
 
 
-def _is_loopback_host(host: str) -> bool:
+def is_loopback_host(host: str) -> bool:
     return is_loopback_endpoint(f"tcp/{host}:1")
 
 
@@ -84,7 +90,7 @@ class ConsoleServer:
 
     def __init__(self, feed: RigFeed, tunnel: Tunnel, host: str = "127.0.0.1", port: int = 0,
                  ssl_context: ssl.SSLContext | None = None, credentials: dict[str, str] | None = None) -> None:
-        self.loopback = _is_loopback_host(host)
+        self.loopback = is_loopback_host(host)
         if not self.loopback and (ssl_context is None or not credentials):
             raise ConsoleSecurityError(f"refusing to listen on {host}: off this host the console needs TLS and a "
                                        "login (give --tls-cert, --tls-key and --login FILE)")

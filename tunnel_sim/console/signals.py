@@ -14,7 +14,7 @@ Pure functions (arrays in, numbers out). Physical units:
   random response of a well damped plate) or the line has too few cycles in the window; no amplitude is
   given, since it would be the amplitude of noise;
 - ``limit_cycle``: a line, and its envelope steady (coefficient of variation at most
-  :data:`MAX_ENVELOPE_CV`, the analysis's LCO criterion, ``analysis.processing.lco``: halfway between a
+  :data:`_MAX_ENVELOPE_CV`, the analysis's LCO criterion, ``analysis.processing.lco``: halfway between a
   sinusoid's ~0 and the 0.52 of a Rayleigh-distributed envelope): its frequency and amplitude;
 - ``unsteady``: a line whose envelope wanders (the lightly damped random response to turbulence near flutter,
   or a limit cycle still growing): its frequency and rms, never called an amplitude.
@@ -36,19 +36,19 @@ from tunnel_sim.rig.instruments import strain_from_quarter_bridge
 __all__ = ["CalibrationFileError", "ConsoleCalibration", "Oscillation", "load_calibration_factors", "oscillation",
            "strain_microstrain"]
 
-LINE_POWER_FRACTION = 0.5
-"""A window holds a line when the +/- :data:`LINE_HALF_WIDTH_BINS` bins around its spectral peak in the band hold at
+_LINE_POWER_FRACTION = 0.5
+"""A window holds a line when the +/- :data:`_LINE_HALF_WIDTH_BINS` bins around its spectral peak in the band hold at
 least this fraction of its AC power (white noise: ~0.04 over 4 s; a sine: ~1)."""
 
-LINE_HALF_WIDTH_BINS = 3
+_LINE_HALF_WIDTH_BINS = 3
 """Half width of the spectral line, bins (a Hann-windowed sine spreads over +/- 2)."""
 
-MAX_ENVELOPE_CV = 0.25
+_MAX_ENVELOPE_CV = 0.25
 """A line is a limit cycle when the coefficient of variation of its envelope (its band, +/- 20 % of its
 frequency, as an analytic signal, over the middle 80 % of the window) is at most this (a sine: ~0; a narrow-band
 random response: ~0.5); the analysis's default ``max_envelope_cv``."""
 
-MAX_CALIBRATION_BYTES = 1 << 20
+_MAX_CALIBRATION_BYTES = 1 << 20
 
 
 class CalibrationFileError(ValueError):
@@ -91,7 +91,7 @@ def load_calibration_factors(path: str | Path) -> ConsoleCalibration:
         data = p.read_bytes()
     except OSError as exc:
         raise CalibrationFileError(f"calibration {str(p)!r}: cannot read it ({exc.strerror})") from None
-    if len(data) > MAX_CALIBRATION_BYTES:
+    if len(data) > _MAX_CALIBRATION_BYTES:
         raise CalibrationFileError(f"calibration {str(p)!r}: {len(data)} bytes, more than a calibration file holds")
     try:
         obj: Any = json.loads(data.decode("utf-8"), parse_constant=lambda c: math.nan)
@@ -191,8 +191,8 @@ def oscillation(x: ArrayLike, sample_rate_hz: float, fmin_hz: float = 3.0, fmax_
     Returns
     -------
     Oscillation
-        A line when the +/- :data:`LINE_HALF_WIDTH_BINS` bins around the peak of the Hann-windowed spectrum in
-        the band hold at least :data:`LINE_POWER_FRACTION` of the band's power; its rms is
+        A line when the +/- :data:`_LINE_HALF_WIDTH_BINS` bins around the peak of the Hann-windowed spectrum in
+        the band hold at least :data:`_LINE_POWER_FRACTION` of the band's power; its rms is
         ``sqrt(2 sum |X_k|^2 / (n sum w^2))`` over those bins (Parseval), and a limit cycle's amplitude is
         sqrt(2) times that.
     """
@@ -211,18 +211,18 @@ def oscillation(x: ArrayLike, sample_rate_hz: float, fmin_hz: float = 3.0, fmax_
         return Oscillation("none", None, None, None, 0.0)
     idx = np.flatnonzero(band)
     k = int(idx[np.argmax(power[idx])])
-    lo, hi = max(idx[0], k - LINE_HALF_WIDTH_BINS), min(idx[-1], k + LINE_HALF_WIDTH_BINS)
+    lo, hi = max(idx[0], k - _LINE_HALF_WIDTH_BINS), min(idx[-1], k + _LINE_HALF_WIDTH_BINS)
     line = float(power[lo:hi + 1].sum())
     fraction = line / total
     # the peak's frequency: power-weighted centre of the line (finer than a bin)
     f_line = float((power[lo:hi + 1] * f[lo:hi + 1]).sum() / line)
     enough_cycles = f_line * n / sample_rate_hz >= min_cycles
-    if fraction < LINE_POWER_FRACTION or not enough_cycles:
+    if fraction < _LINE_POWER_FRACTION or not enough_cycles:
         return Oscillation("none", None, None, None, fraction)
     cv = _envelope_cv(v, sample_rate_hz, f_line)
     # Parseval on the one-sided spectrum: a sine of amplitude A has mean square A^2/2
     rms = math.sqrt(2.0 * line / (n * float((w * w).sum())))
-    if cv > MAX_ENVELOPE_CV:
+    if cv > _MAX_ENVELOPE_CV:
         return Oscillation("unsteady", f_line, None, rms, fraction, cv)
     return Oscillation("limit_cycle", f_line, math.sqrt(2.0) * rms, rms, fraction, cv)
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from tunnel_sim.fleet.runner import FleetOptions, _Cluster, _describe_error
+from tunnel_sim.fleet.runner import FleetOptions, FleetCluster, describe_error
 from tunnel_sim.fleet.spec import FleetError
 
 __all__ = ["map_on_cluster", "theory_at_angle", "merge_theory"]
@@ -23,7 +23,7 @@ def map_on_cluster(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], wor
     FleetError
         The scheduler cannot be reached, or a call failed (its one-line error, the call's index).
     """
-    cluster = _Cluster(FleetOptions(out_dir=Path("."), workers=workers, scheduler=scheduler))
+    cluster = FleetCluster(FleetOptions(out_dir=Path("."), workers=workers, scheduler=scheduler))
     try:
         futures = [cluster.client.submit(fn, *args, pure=False) for args in calls]
         log(f"cluster: {len(futures)} task(s) on {cluster.slots()} worker thread(s)")
@@ -32,7 +32,7 @@ def map_on_cluster(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], wor
             try:
                 out.append(f.result())
             except Exception as exc:
-                raise FleetError(f"task {i} ({fn.__name__}{calls[i]!r}) failed: {_describe_error(exc)}") from None
+                raise FleetError(f"task {i} ({fn.__name__}{calls[i]!r}) failed: {describe_error(exc)}") from None
         return out
     except KeyboardInterrupt:
         try:

@@ -20,7 +20,9 @@ import subprocess
 import sys
 import time
 
-POLL_S = 0.25
+__all__ = ["main"]
+
+_POLL_S = 0.25
 """How often the guard looks for its parent, s."""
 
 
@@ -52,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     child = subprocess.Popen(argv[3:])
     while True:
         try:
-            code = child.wait(timeout=POLL_S)
+            code = child.wait(timeout=_POLL_S)
             return code if code >= 0 else 128 - code
         except subprocess.TimeoutExpired:
             pass

@@ -88,7 +88,7 @@ def _count_attempt(fleet_dir: Path, name: str, token: str) -> int:
     return n
 
 
-def member_environment() -> dict[str, str]:
+def _member_environment() -> dict[str, str]:
     """The environment a member runs in: this worker's, less what the Dask nanny set for its own worker process
     (``distributed.nanny.pre-spawn-environ``: ``MALLOC_TRIM_THRESHOLD_``, one BLAS/OpenMP thread), which is
     tuning for the worker's tasks, not for a campaign's processes."""
@@ -159,7 +159,7 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
     try:
         with log_path.open("w", encoding="utf-8") as log:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                    start_new_session=True, cwd=str(folder), env=member_environment())
+                                    start_new_session=True, cwd=str(folder), env=_member_environment())
             try:
                 while True:
                     try:

@@ -38,7 +38,16 @@ from tunnel_sim.fleet.model_flutter import model_flutter
 from tunnel_sim.fleet.progress import ProgressLine, format_duration, time_left_s
 from tunnel_sim.fleet.spec import FleetError, FleetSpec, Member, members_of
 
-__all__ = ["FleetOptions", "FleetResult", "run_fleet", "check_out_dir", "FLEET_FILE", "FLEET_FORMAT"]
+__all__ = [
+    "FleetOptions",
+    "FleetResult",
+    "run_fleet",
+    "check_out_dir",
+    "FLEET_FILE",
+    "FLEET_FORMAT",
+    "FleetCluster",
+    "describe_error",
+]
 
 FLEET_FILE = "fleet.json"
 FLEET_FORMAT = "tunnel-sim-fleet/1"
@@ -163,7 +172,7 @@ def _entry(m: Member) -> dict[str, Any]:
             "reason": None, "wall_time_s": None, "attempts": 0, "host": None, "results": [], "resumed": False}
 
 
-class _Cluster:
+class FleetCluster:
     """The Dask client, and the LocalCluster when the fleet started one."""
 
     def __init__(self, opts: FleetOptions) -> None:
@@ -217,7 +226,7 @@ class _Cluster:
                 pass
 
 
-def _describe_error(exc: BaseException) -> str:
+def describe_error(exc: BaseException) -> str:
     name = type(exc).__name__
     if name == "KilledWorker":
         return "its worker died during each of 2 attempts (the scheduler gave the member up)"
@@ -300,7 +309,7 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
         write_json_atomic(fleet_path, doc)
         return result
     t_cluster = time.perf_counter()
-    cluster = _Cluster(opts)
+    cluster = FleetCluster(opts)
     doc["cluster"] = cluster.description
     result.timings_s["cluster_start"] = time.perf_counter() - t_cluster
     if opts.scheduler and not cluster.client.nthreads():
@@ -375,7 +384,7 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
                 try:
                     result.side_results[name] = ("ok", f.result())
                 except Exception as exc:
-                    result.side_results[name] = ("error", _describe_error(exc))
+                    result.side_results[name] = ("error", describe_error(exc))
             changed = _collect_members(futures, entries, walls, log)
             changed = _collect_flutter(flutter_futures, doc, spec.model) or changed
             running_keys = cluster.running_keys()
@@ -425,7 +434,7 @@ def _collect_members(futures: dict, entries: dict, walls: list[float], log: Call
         try:
             outcome = f.result()
         except Exception as exc:  # KilledWorker, a lost scheduler...
-            outcome = {"status": "failed", "reason": _describe_error(exc), "attempt": 2}
+            outcome = {"status": "failed", "reason": describe_error(exc), "attempt": 2}
         entry.update(status=outcome["status"], reason=outcome.get("reason") or None,
                      wall_time_s=outcome.get("wall_time_s"), attempts=outcome.get("attempt"),
                      host=outcome.get("host"), results=outcome.get("results") or [])
@@ -445,13 +454,13 @@ def _collect_flutter(flutter_futures: dict, doc: dict[str, Any], model: str) -> 
         try:
             rec = f.result()
         except Exception as exc:
-            rec = {"flutter_speed_mps": None, "flutter_frequency_hz": None, "status": f"failed: {_describe_error(exc)}"}
+            rec = {"flutter_speed_mps": None, "flutter_frequency_hz": None, "status": f"failed: {describe_error(exc)}"}
         _merge_model_flutter(doc, [{"config_sha256": sha, "model": model, "alpha_deg": alpha, **rec}])
         changed = True
     return changed
 
 
-def _interrupt(client, cluster: _Cluster, event: str, futures: dict, flutter_futures: dict, entries: dict,
+def _interrupt(client, cluster: FleetCluster, event: str, futures: dict, flutter_futures: dict, entries: dict,
                log: Callable[[str], None]) -> None:
     """Ctrl-C: every running member kills its process group (the cancel event), the rest is cancelled."""
     from distributed import Event

@@ -30,7 +30,7 @@ from typing import Any, Callable
 from daq.wire import strict_json
 
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
-from tunnel_sim.campaign.postprocess import _run_step, _theory_lco_model, _write_summary, compute_theory, summary_rows
+from tunnel_sim.campaign.postprocess import run_step, theory_lco_model, write_summary, compute_theory, summary_rows
 from tunnel_sim.campaign.processes import python_module_command, run_checked
 from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import dump_toml, load_config
@@ -78,7 +78,7 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
     if opts.theory:
         for a in plan.alphas_deg:  # the configuration itself (picklable), not a path a remote worker may not see
             side[f"theory-alpha{a:g}"] = (compute_theory, (base, (a,), plan.speeds_mps, opts.theory_flutter_model,
-                                                          _theory_lco_model(opts)))
+                                                          theory_lco_model(opts)))
     result = CampaignResult(out, out / "recording.mcap", completed=False)
     t0 = time.perf_counter()
     try:
@@ -116,7 +116,7 @@ def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | 
         if calibration is not None:
             cmd += ["--calibration", str(calibration)]
         what = f"daq replay ({a:g} deg)"
-        outcome, _ = _run_step(f"replay:alpha{a:g}", functools.partial(run_checked, cmd, replay_log, what), log,
+        outcome, _ = run_step(f"replay:alpha{a:g}", functools.partial(run_checked, cmd, replay_log, what), log,
                                log_path=replay_log, optional=True)
         outcomes.append(outcome)
     return outcomes
@@ -143,7 +143,7 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
             write_theory_outputs(data, out / "theory")
             return data
 
-        outcome, theory_data = _run_step("theory", theory_step, log)
+        outcome, theory_data = run_step("theory", theory_step, log)
         result.steps.append(outcome)
         if theory_data is not None:
             result.theory = out / "theory" / "theory.json"
@@ -152,7 +152,7 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
     analysis = python_module_command("analysis.cli")
     cal = out / "calibration.json"
     cal_log = out / "analysis-calibrate.log"
-    outcome, _ = _run_step("calibrate:default", lambda: run_checked(
+    outcome, _ = run_step("calibrate:default", lambda: run_checked(
         analysis + ["calibrate", str(recordings[0]), "--out", str(cal)], cal_log, "analysis calibrate"), log,
         log_path=cal_log)
     result.steps.append(outcome)
@@ -169,7 +169,7 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
     # the optional Rerun files, one per angle, one at a time beside the report (as the campaign does)
     with ThreadPoolExecutor(max_workers=1) as pool:
         replays = pool.submit(_replays, opts, recordings, cal if not missing else None, log) if opts.replay else None
-        report, _ = _run_step("report:default", lambda: run_checked(cmd, report_log, "analysis report"), log,
+        report, _ = run_step("report:default", lambda: run_checked(cmd, report_log, "analysis report"), log,
                               log_path=report_log, missing=missing)
         t_replay = time.perf_counter()
         replay_outcomes = replays.result() if replays is not None else []
@@ -198,4 +198,4 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
                         + ", ".join(r.name for r in recordings)
                         + ("; one Rerun file per angle: " + ", ".join(r.name for r in rrds) if opts.replay else ""))
     result.timings_s.update({f"fleet_{k}": v for k, v in fleet.timings_s.items()})
-    _write_summary(out, result)
+    write_summary(out, result)

@@ -57,10 +57,10 @@ MAX_COMMAND_NESTING = 8
 MAX_ECHO_CHARS = 240
 """Longest text a reply or a ``command`` event echoes from a refused payload (error text, payload), characters."""
 
-MAX_SCRIPT_BYTES = 4 * 1024 * 1024
+_MAX_SCRIPT_BYTES = 4 * 1024 * 1024
 """Largest script file read, bytes (a regular file only: a FIFO or a device is refused unopened)."""
 
-MAX_SCRIPT_DEPTH = MAX_COMMAND_NESTING + 2
+_MAX_SCRIPT_DEPTH = MAX_COMMAND_NESTING + 2
 """Deepest nesting of a script document (a list of commands, each an object of bounded nesting)."""
 
 COMMANDS: dict[str, dict[str, str]] = dict(wire.COMMAND_PARAMS)
@@ -107,14 +107,14 @@ def apply_command(sim: RigSimulation, action: str, params: dict[str, float]) -> 
     raise CommandRefused(f"unknown action {action!r}")  # unreachable: decode_command checked it
 
 
-def clip(text: str, limit: int = MAX_ECHO_CHARS) -> str:
+def _clip(text: str, limit: int = MAX_ECHO_CHARS) -> str:
     """``text`` cut to ``limit`` characters, the cut said with the original length."""
     if len(text) <= limit:
         return text
     return f"{text[:limit]}... ({len(text)} characters, cut)"
 
 
-def json_nesting_depth(text: str, stop_above: int | None = None) -> int:
+def _json_nesting_depth(text: str, stop_above: int | None = None) -> int:
     """Deepest nesting of arrays/objects in JSON ``text`` (brackets inside strings ignored), without parsing.
 
     Stops scanning once the depth exceeds ``stop_above`` (returns that depth + 1).
@@ -159,15 +159,15 @@ def decode_command(payload: bytes | str | None) -> tuple[str, dict[str, float]]:
     try:
         return _decode_bounded(payload)
     except _Refused as exc:
-        raise wire.CommandError(clip(f"{exc.cls}: {exc}")) from None
+        raise wire.CommandError(_clip(f"{exc.cls}: {exc}")) from None
     except wire.CommandError as exc:
-        raise wire.CommandError(clip(f"{_classify(exc)}: {exc}")) from None
+        raise wire.CommandError(_clip(f"{_classify(exc)}: {exc}")) from None
     except (ValueError, OverflowError) as exc:  # > 4300-digit integer; integer too large for a float
-        raise wire.CommandError(clip(f"invalid: a number in the command cannot be used ({exc})")) from None
+        raise wire.CommandError(_clip(f"invalid: a number in the command cannot be used ({exc})")) from None
     except RecursionError:
         raise wire.CommandError(f"malformed: command nested too deeply (limit {MAX_COMMAND_NESTING})") from None
     except Exception as exc:  # a bug in decoding must not stop the node
-        raise wire.CommandError(clip(f"internal: {type(exc).__name__} while decoding the command: {exc}")) from None
+        raise wire.CommandError(_clip(f"internal: {type(exc).__name__} while decoding the command: {exc}")) from None
 
 
 def _decode_bounded(payload: bytes | str | None) -> tuple[str, dict[str, float]]:
@@ -176,7 +176,7 @@ def _decode_bounded(payload: bytes | str | None) -> tuple[str, dict[str, float]]
         if size > MAX_COMMAND_BYTES:
             raise _Refused("malformed", f"command payload is {size} bytes; the node parses at most {MAX_COMMAND_BYTES}")
         text = payload if isinstance(payload, str) else bytes(payload).decode("utf-8", "replace")
-        depth = json_nesting_depth(text, MAX_COMMAND_NESTING)
+        depth = _json_nesting_depth(text, MAX_COMMAND_NESTING)
         if depth > MAX_COMMAND_NESTING:
             raise _Refused("malformed", f"command payload nested deeper than {MAX_COMMAND_NESTING} levels")
     return wire.decode_command(payload, COMMANDS)
@@ -221,7 +221,7 @@ def dispatch(sim: RigSimulation, payload: bytes | str | None, extra_state: dict[
                 bytes(payload or b"")[:MAX_ECHO_CHARS].decode("utf-8", "replace")
         except Exception:  # an object that is neither str nor bytes-like
             text = f"<{type(payload).__name__}>"
-        sim.emit("command", f"command refused: {error}", {"ok": False, "error": error, "payload": clip(text)})
+        sim.emit("command", f"command refused: {error}", {"ok": False, "error": error, "payload": _clip(text)})
         return wire.encode_reply_error(error), False
     announced = action == "end_run" and not sim.finished
     if announced:  # recorded before the run-end event, so that run_end is the last event of a run
@@ -229,12 +229,12 @@ def dispatch(sim: RigSimulation, payload: bytes | str | None, extra_state: dict[
     try:
         state = apply_command(sim, action, params)
     except CommandRefused as exc:
-        error = clip(f"refused: {exc}")
+        error = _clip(f"refused: {exc}")
         if action != "status":
             sim.emit("command", f"{action} refused: {exc}", {"action": action, "params": params, "ok": False, "error": error})
         return wire.encode_reply_error(error), False
     except Exception as exc:  # a bug must not stop the node; the simulation methods validate before mutating
-        error = clip(f"internal: error while applying {action}: {type(exc).__name__}: {exc}")
+        error = _clip(f"internal: error while applying {action}: {type(exc).__name__}: {exc}")
         sim.emit("command", error, {"action": action, "params": params, "ok": False, "error": error})
         return wire.encode_reply_error(error), False
     if action != "status" and not announced:
@@ -271,17 +271,17 @@ def parse_script(entries: list[Any], where: str = "script") -> list[ScriptComman
     out: list[ScriptCommand] = []
     for i, entry in enumerate(entries):
         if not isinstance(entry, dict):
-            raise ScriptError(clip(f"{where}[{i}]: expected an object {{\"t_s\": ..., \"action\": ...}}, got {_short_repr(entry)}"))
+            raise ScriptError(_clip(f"{where}[{i}]: expected an object {{\"t_s\": ..., \"action\": ...}}, got {_short_repr(entry)}"))
         entry = dict(entry)
         t = entry.pop("t_s", None)
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not _finite(t) or t < 0.0:
-            raise ScriptError(clip(f"{where}[{i}]: t_s must be a finite simulation time >= 0 s, got {_short_repr(t)}"))
+            raise ScriptError(_clip(f"{where}[{i}]: t_s must be a finite simulation time >= 0 s, got {_short_repr(t)}"))
         try:
             action, params = decode_command(json.dumps(entry))
         except wire.CommandError as exc:
             raise ScriptError(f"{where}[{i}]: {exc}") from None
         except (ValueError, OverflowError, RecursionError) as exc:  # json.dumps of a > 4300-digit integer
-            raise ScriptError(clip(f"{where}[{i}]: a value cannot be used ({type(exc).__name__}: {exc})")) from None
+            raise ScriptError(_clip(f"{where}[{i}]: a value cannot be used ({type(exc).__name__}: {exc})")) from None
         out.append(ScriptCommand(float(t), action, params))
     return sorted(out, key=lambda c: c.t_s)
 
@@ -290,7 +290,7 @@ def load_script(path: str | Path) -> list[ScriptCommand]:
     """Read a script file: a JSON list, or one JSON object per line (blank lines and ``#`` lines ignored)."""
     p = Path(path)
     try:
-        text = strict_json.read_regular_file(p, f"script {str(p)!r}", MAX_SCRIPT_BYTES).decode("utf-8")
+        text = strict_json.read_regular_file(p, f"script {str(p)!r}", _MAX_SCRIPT_BYTES).decode("utf-8")
     except OSError as exc:
         raise ScriptError(f"cannot read script {str(p)!r}: {exc.strerror}") from None
     except strict_json.JsonInputError as exc:
@@ -301,14 +301,14 @@ def load_script(path: str | Path) -> list[ScriptCommand]:
     origin = f"script {str(p)!r}"
     try:
         if stripped.startswith("["):
-            entries = strict_json.loads_bounded(stripped, origin, MAX_SCRIPT_BYTES, MAX_SCRIPT_DEPTH)
+            entries = strict_json.loads_bounded(stripped, origin, _MAX_SCRIPT_BYTES, _MAX_SCRIPT_DEPTH)
         else:
-            entries = [strict_json.loads_bounded(line, origin, MAX_SCRIPT_BYTES, MAX_SCRIPT_DEPTH)
+            entries = [strict_json.loads_bounded(line, origin, _MAX_SCRIPT_BYTES, _MAX_SCRIPT_DEPTH)
                        for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
     except strict_json.JsonInputError as exc:
-        raise ScriptError(clip(str(exc))) from None
+        raise ScriptError(_clip(str(exc))) from None
     except ValueError as exc:  # an integer of more than 4300 digits
-        raise ScriptError(clip(f"script {str(p)!r} holds a number that cannot be used: {exc}")) from None
+        raise ScriptError(_clip(f"script {str(p)!r} holds a number that cannot be used: {exc}")) from None
     return parse_script(entries, str(p))
 
 
@@ -321,7 +321,7 @@ def _finite(x: float) -> bool:
 
 def _short_repr(obj: Any) -> str:
     try:
-        return clip(repr(obj), 80)
+        return _clip(repr(obj), 80)
     except ValueError:  # repr of a > 4300-digit integer
         return f"an integer of more than {sys.get_int_max_str_digits()} digits"
 

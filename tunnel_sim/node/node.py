@@ -62,7 +62,22 @@ from tunnel_sim.node.commands import ScriptCommand, boundary_index, dispatch
 from tunnel_sim.rig.blocks import BlockOutput, EventData, SensorBlockData, StateData, TruthBlockData
 from tunnel_sim.rig.simulation import RigSimulation
 
-__all__ = ["LOCKSTEP_COMMANDS", "ClockStats", "DATA_CONGESTION_CONTROL", "RigInUse", "TunnelNode", "rig_holders", "wait_for_connection", "WITHHELD_KEYS", "published_config_toml", "sensor_message", "truth_message", "state_message", "event_message"]
+__all__ = [
+    "LOCKSTEP_COMMANDS",
+    "ClockStats",
+    "DATA_CONGESTION_CONTROL",
+    "RigInUse",
+    "TunnelNode",
+    "rig_holders",
+    "wait_for_connection",
+    "WITHHELD_KEYS",
+    "published_config_toml",
+    "sensor_message",
+    "truth_message",
+    "state_message",
+    "event_message",
+    "check_rig_free",
+]
 
 
 LOCKSTEP_COMMANDS: dict[str, dict[str, str]] = {

@@ -4,3 +4,5 @@ rig simulation that composes them with the aeroelastic stepper, block by block (
 Pure models (arrays in, arrays out, explicit state objects, seeded randomness); the tunnel node wraps the
 simulation in Zenoh.
 """
+
+__all__: list[str] = []

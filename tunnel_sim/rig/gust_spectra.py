@@ -29,20 +29,30 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
-__all__ = ["VON_KARMAN_B", "gust_correlation", "gust_psd_one_sided", "gust_psd_temporal_one_sided", "gust_psd_sampled_one_sided", "gust_kernel", "gust_correlation_2d", "gust_kernel_2d"]
+__all__ = [
+    "VON_KARMAN_B",
+    "gust_correlation",
+    "gust_psd_one_sided",
+    "gust_psd_temporal_one_sided",
+    "gust_psd_sampled_one_sided",
+    "gust_kernel",
+    "gust_correlation_2d",
+    "gust_kernel_2d",
+    "GUST_COMPONENTS",
+]
 
 #: Von Karman constant b = Gamma(1/3) / (sqrt(pi) Gamma(5/6)) (the "1.339"), so that the integral scale is L.
 VON_KARMAN_B: float = math.gamma(1.0 / 3.0) / (math.sqrt(math.pi) * math.gamma(5.0 / 6.0))
 
-_COMPONENTS = ("vertical", "streamwise")
+GUST_COMPONENTS = ("vertical", "streamwise")
 _SPECTRA = ("dryden", "von_karman")
 
 
 def _check(spectrum: str, component: str, length_scale_m: float) -> None:
     if spectrum not in _SPECTRA:
         raise ValueError(f"turbulence: spectrum {spectrum!r} is not one of {', '.join(_SPECTRA)}")
-    if component not in _COMPONENTS:
-        raise ValueError(f"turbulence: component {component!r} is not one of {', '.join(_COMPONENTS)}")
+    if component not in GUST_COMPONENTS:
+        raise ValueError(f"turbulence: component {component!r} is not one of {', '.join(GUST_COMPONENTS)}")
     if not (math.isfinite(length_scale_m) and length_scale_m > 0.0):
         raise ValueError(f"turbulence: length_scale_m must be positive and finite, got {length_scale_m!r}")
 

@@ -59,7 +59,7 @@ from tunnel_sim.rig.blocks import BlockOutput, EventData, SensorBlockData, State
 from tunnel_sim.rig.control import RUN_STATES, CommandRefused, RigControl
 from tunnel_sim.rig.fan import fan_lag_speeds, fan_step
 
-ALPHA_STEP_DEG = 0.02
+_ALPHA_STEP_DEG = 0.02
 """Largest change of the mount's angle over one marching chunk while it slews, deg (each chunk is marched at its
 mid-chunk angle, so the angle the model sees is within 0.01 deg of the linear slew)."""
 from tunnel_sim.rig.fixtures import PistonSetting, modal_data_from_model
@@ -237,7 +237,7 @@ class RigSimulation(RigControl):
                 n = min(n, max(1, int(quantum * tau / err / dt)))
             moving = self.alpha_at(t) != self.alpha_set_deg
             if moving:  # the mount turns: chunks of at most ALPHA_STEP_DEG, each at its mid-chunk angle
-                n = min(n, max(1, int(ALPHA_STEP_DEG / slew / dt)))
+                n = min(n, max(1, int(_ALPHA_STEP_DEG / slew / dt)))
             n = min(n, 4096)
             alpha_chunk_deg = self.alpha_at(t + 0.5 * n * dt) if moving else self.alpha_set_deg
             gw = gu = None

@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from tunnel_sim.config import TurbulenceConfig
 from tunnel_sim.rig.gust_stream import GustStream, cached_kernel
 from tunnel_sim.rig.gust_spectra import (  # noqa: F401 - the spectra are re-exported with the field
-    _COMPONENTS,
+    GUST_COMPONENTS,
     VON_KARMAN_B,
     gust_correlation,
     gust_correlation_2d,
@@ -252,8 +252,8 @@ class FrozenGustField:
         ndarray, shape (p,)
             Normalised gust (zeros if the component is off or the intensity is 0).
         """
-        if component not in _COMPONENTS:
-            raise ValueError(f"turbulence: component {component!r} is not one of {', '.join(_COMPONENTS)}")
+        if component not in GUST_COMPONENTS:
+            raise ValueError(f"turbulence: component {component!r} is not one of {', '.join(GUST_COMPONENTS)}")
         probe = points_m if isinstance(points_m, GustProbe) else self.probe(points_m)
         if probe.field is not self:
             raise ValueError("turbulence: this probe was prepared for another field")
@@ -342,8 +342,8 @@ class GustProbe:
         -------
         ndarray, shape (n_steps, p)
         """
-        if component not in _COMPONENTS:
-            raise ValueError(f"turbulence: component {component!r} is not one of {', '.join(_COMPONENTS)}")
+        if component not in GUST_COMPONENTS:
+            raise ValueError(f"turbulence: component {component!r} is not one of {', '.join(GUST_COMPONENTS)}")
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
             raise ValueError(f"turbulence: n_steps must be a non-negative integer, got {n_steps!r}")
         stream = self.field._streams.get(component)

@@ -28,9 +28,9 @@ import numpy as np
 
 __all__ = ["InvalidCacheFile", "default_cache_dir", "array_checksum", "read_checked_npz", "write_checked_npz"]
 
-KEY_ENTRY = "cache_key"
-CHECKSUM_ENTRY = "checksum"
-DEFAULT_MAX_BYTES = 256 * 1024 * 1024
+_KEY_ENTRY = "cache_key"
+_CHECKSUM_ENTRY = "checksum"
+_DEFAULT_MAX_BYTES = 256 * 1024 * 1024
 """Largest cache file read, bytes (on disk and decompressed): a bigger one is refused, never loaded."""
 
 
@@ -61,7 +61,7 @@ def array_checksum(arrays: Mapping[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def read_checked_npz(path: str | Path, key: str, max_bytes: int = DEFAULT_MAX_BYTES) -> dict[str, np.ndarray]:
+def read_checked_npz(path: str | Path, key: str, max_bytes: int = _DEFAULT_MAX_BYTES) -> dict[str, np.ndarray]:
     """The arrays of a cache file written by :func:`write_checked_npz` for ``key``.
 
     Parameters
@@ -113,8 +113,8 @@ def read_checked_npz(path: str | Path, key: str, max_bytes: int = DEFAULT_MAX_BY
             raise
         except Exception as exc:  # not a zip, truncated, a pickled object array, a bad header: all mean "recompute"
             raise InvalidCacheFile(f"it is not a readable .npz file ({type(exc).__name__}: {exc})") from None
-    stored_key = arrays.pop(KEY_ENTRY, None)
-    stored_sum = arrays.pop(CHECKSUM_ENTRY, None)
+    stored_key = arrays.pop(_KEY_ENTRY, None)
+    stored_sum = arrays.pop(_CHECKSUM_ENTRY, None)
     if stored_key is None or stored_sum is None or stored_key.shape != () or stored_sum.shape != ():
         raise InvalidCacheFile("it has no key or checksum entry (not a cache file of this program)")
     if str(stored_key) != key:
@@ -149,12 +149,12 @@ def write_checked_npz(path: str | Path, key: str, arrays: Mapping[str, np.ndarra
     ValueError
         If an array name is one of the reserved entries.
     """
-    if KEY_ENTRY in arrays or CHECKSUM_ENTRY in arrays:
-        raise ValueError(f"array names {KEY_ENTRY!r} and {CHECKSUM_ENTRY!r} are reserved")
+    if _KEY_ENTRY in arrays or _CHECKSUM_ENTRY in arrays:
+        raise ValueError(f"array names {_KEY_ENTRY!r} and {_CHECKSUM_ENTRY!r} are reserved")
     path = Path(path)
     out = dict(arrays)
-    out[KEY_ENTRY] = np.array(key)
-    out[CHECKSUM_ENTRY] = np.array(array_checksum(arrays))
+    out[_KEY_ENTRY] = np.array(key)
+    out[_CHECKSUM_ENTRY] = np.array(array_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp.npz")
     try:

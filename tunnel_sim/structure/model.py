@@ -34,7 +34,15 @@ from tunnel_sim.structure.vonkarman import (
     membrane_stiffness_voigt,
 )
 
-__all__ = ["StructuralModel", "build_structural_model", "check_model_arrays", "INPLANE_BCS"]
+__all__ = [
+    "StructuralModel",
+    "build_structural_model",
+    "check_model_arrays",
+    "INPLANE_BCS",
+    "INPLANE_ELEMENT_ORDER",
+    "ProgressCallback",
+    "clamp_end_vertices",
+]
 
 INPLANE_BCS = ("zero", "full")
 
@@ -309,7 +317,8 @@ def check_model_arrays(arrays: dict[str, np.ndarray]) -> None:
         raise ValueError("arrays mesh_info_keys and mesh_info_values must be two string lists of one length")
 
 
-def _clamp_end_vertices(mesh: MeshTri, planform: Planform) -> tuple[int, int]:
+def clamp_end_vertices(mesh: MeshTri, planform: Planform) -> tuple[int, int]:
+    """The indices of the two mesh vertices at the ends of the clamped root, in ``planform.clamp_x_m`` order."""
     ends = []
     for xe in planform.clamp_x_m:
         d = np.hypot(mesh.p[0] - xe, mesh.p[1])
@@ -359,7 +368,7 @@ def build_structural_model(cfg: SimConfig, progress: ProgressCallback | None = N
         membrane_stiffness_voigt(mat.youngs_modulus_pa, mat.poisson_ratio, mat.thickness_m),
         inplane_order=INPLANE_ELEMENT_ORDER,
     )
-    ends = _clamp_end_vertices(mesh, planform)
+    ends = clamp_end_vertices(mesh, planform)
     tensors = {}
     for i, bc in enumerate(INPLANE_BCS):
         tensors[bc] = condensed_quartic_tensor(problem, inplane_fixed_dofs(problem, facets, ends, bc))

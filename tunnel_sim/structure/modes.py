@@ -27,6 +27,7 @@ __all__ = [
     "locate_points",
     "evaluate_mode_shapes",
     "vertex_values",
+    "fix_mode_signs",
 ]
 
 _ELEMENTS = {"argyris": ElementTriArgyris, "morley": ElementTriMorley}

@@ -17,7 +17,9 @@ from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.aeroelastic.solvers.lco import simulate_lco
 from tunnel_sim.config import SimConfig
 
-VARIANTS = {
+__all__ = ["main"]
+
+_VARIANTS = {
     "linear": {},
     "leading_edge_vortex": {"leading_edge_vortex": True},
     "deformed_static_lattice": {"deformed_static_lattice": True},
@@ -35,7 +37,7 @@ def main(out: str, names=None, alphas=(0.0, 3.0), speeds=(46.0, 48.0, 50.0, 52.2
     base = SimConfig()
     h = base.material.thickness_m
     result = {}
-    for name, keys in VARIANTS.items():
+    for name, keys in _VARIANTS.items():
         if names and name not in names:
             continue
         setup = build_setup(base.replace(aero=dataclasses.replace(base.aero, **keys)))

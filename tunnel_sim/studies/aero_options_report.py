@@ -8,13 +8,15 @@ from __future__ import annotations
 import json
 import sys
 
-NAMES = {"linear": "linear (default)", "leading_edge_vortex": "vortex lift", "deformed_static_lattice": "deformed static lattice",
+__all__ = ["flutter_table", "lco_table", "main"]
+
+_NAMES = {"linear": "linear (default)", "leading_edge_vortex": "vortex lift", "deformed_static_lattice": "deformed static lattice",
          "both": "vortex lift + deformed", "vortex_lift_strip_loading": "vortex lift at the strip's centre of pressure", "geometric_nonlinear_march": "geometric march"}
 
 
 def flutter_table(data: dict) -> str:
     alphas = [r["alpha_deg"] for r in data["linear"]]
-    lines = ["| alpha (deg) | " + " | ".join(NAMES[k] for k in data) + " |", "|---" * (len(data) + 1) + "|"]
+    lines = ["| alpha (deg) | " + " | ".join(_NAMES[k] for k in data) + " |", "|---" * (len(data) + 1) + "|"]
     for a in alphas:
         cells = []
         for _k, rows in data.items():
@@ -32,15 +34,20 @@ def lco_table(data: dict) -> str:
         for r in rows:
             f = "-" if r["frequency_hz"] is None else f"{r['frequency_hz']:.2f}"
             h2, h3 = r["harmonics"].get("2"), r["harmonics"].get("3")
-            lines.append(f"| {NAMES[k]} | {r['alpha_deg']:g} | {r['speed_mps']:g} | {r['amplitude_over_h']:.2f} | {r['mean_over_h']:.2f} | {f} | "
+            lines.append(f"| {_NAMES[k]} | {r['alpha_deg']:g} | {r['speed_mps']:g} | {r['amplitude_over_h']:.2f} | {r['mean_over_h']:.2f} | {f} | "
                          f"{'-' if h2 is None else f'{h2:.3f}'} | {'-' if h3 is None else f'{h3:.3f}'} |")
     return "\n".join(lines)
 
 
-if __name__ == "__main__":
-    print(flutter_table(json.load(open(sys.argv[1]))))
+def main(argv: list[str]) -> None:
+    """Print the two tables: ``argv`` = [FLUTTER.json, LCO.json, ...] (the LCO files merged)."""
+    print(flutter_table(json.load(open(argv[0]))))
     print()
-    lco = {}
-    for p in sys.argv[2:]:
-        lco.update(json.load(open(p)))
+    lco: dict = {}
+    for path in argv[1:]:
+        lco.update(json.load(open(path)))
     print(lco_table(lco))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -16,7 +16,9 @@ from tunnel_sim.aeroelastic.options.build import build_setup
 from tunnel_sim.aeroelastic.solvers.theory import flutter_record
 from tunnel_sim.config import SimConfig
 
-VARIANTS = {
+__all__ = ["main"]
+
+_VARIANTS = {
     "linear": {},
     "leading_edge_vortex": {"leading_edge_vortex": True},
     "deformed_static_lattice": {"deformed_static_lattice": True},
@@ -28,7 +30,7 @@ VARIANTS = {
 def main(out: str, names=None, alphas=(0.0, 1.0, 2.0, 3.0, 4.0)) -> None:
     base = SimConfig()
     result = {}
-    for name, keys in VARIANTS.items():
+    for name, keys in _VARIANTS.items():
         if names and name not in names:
             continue
         cfg = base.replace(aero=dataclasses.replace(base.aero, **keys))

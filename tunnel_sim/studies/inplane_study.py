@@ -44,12 +44,13 @@ __all__ = [
     "mesh_convergence",
     "plate_slopes",
     "variant_tensors",
+    "main",
 ]
 
 G_COMPONENTS = ((0, 0, 0, 0), (1, 1, 1, 1), (0, 0, 1, 1))
 """The compared coefficients G_1111, G_2222, G_1122 (mode 1: first bending, mode 2: first torsion)."""
 
-ANGLES_DEG = (0.0, 2.0, 4.0)
+_ANGLES_DEG = (0.0, 2.0, 4.0)
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,7 @@ def variant_tensors(setup: AeroelasticSetup, cfg: StudyConfig = StudyConfig()) -
 def _fine_vector_tensors(setup: AeroelasticSetup, a_mat: np.ndarray, n_modes: int, mesh_label: str) -> list[VariantTensor]:
     """The README's earlier variant: vector membrane modes of the project's own in-plane problem."""
     from tunnel_sim.structure.mesh import clamp_facets
-    from tunnel_sim.structure.model import INPLANE_ELEMENT_ORDER, _clamp_end_vertices
+    from tunnel_sim.structure.model import INPLANE_ELEMENT_ORDER, clamp_end_vertices
     from tunnel_sim.structure.vonkarman import (
         build_membrane_problem,
         expanded_quartic_tensor,
@@ -211,14 +212,14 @@ def _fine_vector_tensors(setup: AeroelasticSetup, a_mat: np.ndarray, n_modes: in
     problem = build_membrane_problem(mesh, basis, sm.phi_dofs, a_mat, inplane_order=INPLANE_ELEMENT_ORDER)
     out = []
     for bc in ("zero", "full"):
-        fixed = inplane_fixed_dofs(problem, clamp_facets(mesh, sm.planform), _clamp_end_vertices(mesh, sm.planform), bc)
+        fixed = inplane_fixed_dofs(problem, clamp_facets(mesh, sm.planform), clamp_end_vertices(mesh, sm.planform), bc)
         g = expanded_quartic_tensor(problem, fixed, [n_modes])[0]
         out.append(VariantTensor(f"vector N={n_modes} (project mesh)", bc, bc, g, mesh_label))
     return out
 
 
 def flutter_by_angle(
-    setup: AeroelasticSetup, tensor: np.ndarray, cfg: StudyConfig = StudyConfig(), angles_deg=ANGLES_DEG
+    setup: AeroelasticSetup, tensor: np.ndarray, cfg: StudyConfig = StudyConfig(), angles_deg=_ANGLES_DEG
 ) -> tuple[tuple[float | None, ...], tuple[str, ...]]:
     """Flutter speed (m/s, None if not found) and status at each angle, about the static state.
 

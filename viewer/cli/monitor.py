@@ -15,11 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from daq.wire import strict_json
-from viewer.cli.replay import _divisions, _positive, spawn_viewer
+from viewer.cli.replay import mesh_divisions_type, positive_number, spawn_viewer
 
 __all__ = ["add_parser", "run_monitor", "DEFAULT_VIEWER_MEMORY_LIMIT"]
 
-SAVE_ONLY_FLUSH_S = 1.0
+_SAVE_ONLY_FLUSH_S = 1.0
 """Wall seconds between two sends when the monitor only writes --save (no viewer waiting): 0.02 otherwise."""
 
 DEFAULT_VIEWER_MEMORY_LIMIT = "1GiB"
@@ -95,7 +95,7 @@ def run_monitor(args: argparse.Namespace) -> int:
                              node_timeout_s=args.node_timeout,
                              # only a file to write: no one waits for a sample, so send once a second (a Rerun
                              # chunk per entity per send, each held by the file sink until the file is closed)
-                             flush_interval_s=SAVE_ONLY_FLUSH_S if not (args.spawn or args.connect) else MonitorOptions.flush_interval_s)
+                             flush_interval_s=_SAVE_ONLY_FLUSH_S if not (args.spawn or args.connect) else MonitorOptions.flush_interval_s)
     config = zenoh_config(listen=args.zenoh_listen,
                           connect=args.zenoh_connect if (args.zenoh_connect or args.zenoh_listen or args.zenoh_config)
                           else [DEFAULT_ENDPOINT], config_file=args.zenoh_config, mode=args.zenoh_mode)
@@ -168,21 +168,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="overwrite FILE.rrd")
     p.add_argument("--calibration", metavar="CAL.json", help="an analysis calibration file: adds velocity (m/s) "
                    "and strain tip deflection (m) channels")
-    p.add_argument("--exaggeration", type=_positive, default=DEFAULT_EXAGGERATION, metavar="X",
+    p.add_argument("--exaggeration", type=positive_number, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"factor on the drawn plate deflection (default {DEFAULT_EXAGGERATION:g})")
-    p.add_argument("--mesh-rate", type=_positive, default=DEFAULT_MESH_RATE_HZ, metavar="HZ",
+    p.add_argument("--mesh-rate", type=positive_number, default=DEFAULT_MESH_RATE_HZ, metavar="HZ",
                    help=f"rate of the drawn plate (default {DEFAULT_MESH_RATE_HZ:g}, as daq replay)")
-    p.add_argument("--mesh-divisions", type=_divisions, default=None, metavar="N",
+    p.add_argument("--mesh-divisions", type=mesh_divisions_type, default=None, metavar="N",
                    help="detail of the drawn plate, as daq replay (0: the structural mesh)")
-    p.add_argument("--spectrum-window", type=_positive, default=4.0, metavar="S",
+    p.add_argument("--spectrum-window", type=positive_number, default=4.0, metavar="S",
                    help="the live spectrum is taken over the last S seconds of the accelerometer (default 4)")
-    p.add_argument("--duration", type=_positive, default=None, metavar="S", help="stop after S wall-clock seconds")
+    p.add_argument("--duration", type=positive_number, default=None, metavar="S", help="stop after S wall-clock seconds")
     p.add_argument("--exit-on-run-end", action="store_true", help="stop when every run seen has ended (the same "
                    "as --until-run-end)")
     p.add_argument("--until-run-end", action="store_true", help="stop (the .rrd finalised) when every run seen has "
                    "ended: its run_end, or its node gone (liveliness token vwt/<rig>/alive/<node> dropped) for "
                    "--node-timeout seconds")
-    p.add_argument("--node-timeout", type=_positive, default=10.0, metavar="S", help="with --until-run-end: a run "
+    p.add_argument("--node-timeout", type=positive_number, default=10.0, metavar="S", help="with --until-run-end: a run "
                    "whose node has gone without run_end counts as ended after S seconds (default 10)")
     p.add_argument("--json", action="store_true", help="print a summary of each run as JSON on stdout at the end")
     g = p.add_argument_group("Zenoh")

@@ -16,10 +16,10 @@ from viewer.replay.convert import (DEFAULT_EXAGGERATION, DEFAULT_MESH_RATE_HZ, R
                         check_rerun_version,
                         convert_recording)
 
-__all__ = ["add_parser", "run_replay"]
+__all__ = ["add_parser", "run_replay", "spawn_viewer", "positive_number", "mesh_divisions_type"]
 
 
-def _positive(text: str) -> float:
+def positive_number(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -29,7 +29,7 @@ def _positive(text: str) -> float:
     return value
 
 
-def _divisions(text: str) -> int:
+def mesh_divisions_type(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -146,13 +146,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(default 9876)")
     p.add_argument("--connect", metavar="URL", help="stream to a running viewer, e.g. "
                    "rerun+http://127.0.0.1:9876/proxy")
-    p.add_argument("--exaggeration", type=_positive, default=DEFAULT_EXAGGERATION, metavar="X",
+    p.add_argument("--exaggeration", type=positive_number, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"factor on the drawn plate deflection (default {DEFAULT_EXAGGERATION:g})")
-    p.add_argument("--mesh-rate", type=_positive, default=DEFAULT_MESH_RATE_HZ, metavar="HZ",
+    p.add_argument("--mesh-rate", type=positive_number, default=DEFAULT_MESH_RATE_HZ, metavar="HZ",
                    help=f"rate of the drawn plate: the truth channel is decimated to about HZ (default "
                         f"{DEFAULT_MESH_RATE_HZ:g}: 4 frames per cycle of a 25 Hz LCO; the truth's own rate, "
                         f"200 by default, draws every sample; the .rrd grows in proportion)")
-    p.add_argument("--mesh-divisions", type=_divisions, default=None, metavar="N",
+    p.add_argument("--mesh-divisions", type=mesh_divisions_type, default=None, metavar="N",
                    help="detail of the drawn plate: N divisions along the root chord (default: half the "
                         "structural mesh's, 21 vertices on the default plate); 0 draws the structural mesh "
                         "itself (196 vertices: an .rrd about 3x larger)")

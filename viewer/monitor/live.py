@@ -56,10 +56,18 @@ from viewer.replay.plate import (log_plate_static, max_deflection_m,
 from daq.recording.segments import segment_path
 from daq.wire.session import timestamp_ns
 
-__all__ = ["MonitorOptions", "MonitorRun", "Monitor", "live_spectrum", "LiveSpectrum", "warm_up"]
+__all__ = [
+    "MonitorOptions",
+    "MonitorRun",
+    "Monitor",
+    "live_spectrum",
+    "LiveSpectrum",
+    "warm_up",
+    "compact_rrd",
+]
 
 _OTHER_RING = 4096    # state, events, RunInfo
-COMPACT_MAX_BYTES = 2_000_000_000  # a larger saved .rrd is left as written, to be optimised offline
+_COMPACT_MAX_BYTES = 2_000_000_000  # a larger saved .rrd is left as written, to be optimised offline
 _STATUS_INTERVAL_S = 2.0
 _LAYOUT_WAIT_S = 3.0  # without a RunInfo, the layout is sent after this long of data (wall s)
 
@@ -524,9 +532,9 @@ def compact_rrd(path: Path, timeout_s: float = 600.0) -> dict[str, Any]:
     import subprocess
 
     before = path.stat().st_size if path.exists() else 0
-    if before > COMPACT_MAX_BYTES:
+    if before > _COMPACT_MAX_BYTES:
         return {"bytes_before": before, "bytes_after": before,
-                "status": f"not compacted (over {COMPACT_MAX_BYTES / 1e9:g} GB: rerun rrd optimize it offline)"}
+                "status": f"not compacted (over {_COMPACT_MAX_BYTES / 1e9:g} GB: rerun rrd optimize it offline)"}
     exe = shutil.which("rerun", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
     if exe is None or before == 0:
         return {"bytes_before": before, "bytes_after": before, "status": "not compacted (no rerun executable)"}

@@ -22,7 +22,7 @@ from viewer.monitor.spectrum import LiveSpectrum
 from viewer.replay.log import DEFAULT_EXAGGERATION, ReplaySummary, RunLogger
 from viewer.replay.plate import DEFAULT_MESH_RATE_HZ, PlateView
 
-__all__ = ["SENSOR_RING", "MonitorOptions", "MonitorRun", "LiveLayout"]
+__all__ = ["SENSOR_RING", "MonitorOptions", "MonitorRun", "LiveLayout", "LATENCY_KEPT"]
 
 SENSOR_RING = 8192
 """Default capacity of the Zenoh ring of the sensor blocks, messages (0.1 s blocks: 400 s of one channel)."""

@@ -27,12 +27,12 @@ from viewer.replay.layout import (EVENTS, PHYSICAL, SENSOR_PHYSICAL, SENSOR_VOLT
 from daq.recording.validation import invalid_reason
 
 __all__ = ["DEFAULT_EXAGGERATION", "ReplaySummary", "ScalarColumn", "ChannelRows", "TextColumn", "SeenSequences",
-           "SeqTracker", "TruthBlock", "RunLogger", "physical_values"]
+           "SeqTracker", "TruthBlock", "RunLogger", "physical_values", "PARTNER_WAIT_S"]
 
 DEFAULT_EXAGGERATION = 5.0
 """Default factor on the out-of-plane deflection of the drawn plate (dimensionless)."""
 
-FLUSH_SAMPLES = 400_000  # per buffered column before it is sent (the replay's batches)
+_FLUSH_SAMPLES = 400_000  # per buffered column before it is sent (the replay's batches)
 PARTNER_WAIT_S = 0.3
 """Simulated time a channel's samples wait for the other channels' samples of the same times before they are
 sent without them (NaN in the shared row): a channel more than this behind the newest is taken as missing."""
@@ -99,7 +99,7 @@ class ScalarColumn:
         Buffered samples at which :meth:`add` sends by itself.
     """
 
-    def __init__(self, rec, entity: str, flush_samples: int = FLUSH_SAMPLES) -> None:
+    def __init__(self, rec, entity: str, flush_samples: int = _FLUSH_SAMPLES) -> None:
         self.rec, self.entity, self.flush_samples = rec, entity, flush_samples
         self.t: list[np.ndarray] = []
         self.v: list[np.ndarray] = []
@@ -152,7 +152,7 @@ class ChannelRows:
         Buffered samples (all channels) at which :meth:`add` sends by itself.
     """
 
-    def __init__(self, rec, entity: str, label: Callable[[str], str], flush_samples: int = FLUSH_SAMPLES) -> None:
+    def __init__(self, rec, entity: str, label: Callable[[str], str], flush_samples: int = _FLUSH_SAMPLES) -> None:
         self.rec, self.entity, self.label, self.flush_samples = rec, entity, label, flush_samples
         self.names: list[str] | None = None
         self.expected: set[str] = set()
@@ -391,7 +391,7 @@ class RunLogger:
         are in the recording's text), and logging both doubles the sensors' share of the ``.rrd``.
     """
 
-    def __init__(self, rec, summary: ReplaySummary, calibration=None, flush_samples: int = FLUSH_SAMPLES,
+    def __init__(self, rec, summary: ReplaySummary, calibration=None, flush_samples: int = _FLUSH_SAMPLES,
                  error: Callable[[str], Exception] = ValueError, volts: bool = True) -> None:
         self.rec, self.summary, self.cal, self.flush_samples, self.error = rec, summary, calibration, flush_samples, error
         self.keep_volts = volts or calibration is None

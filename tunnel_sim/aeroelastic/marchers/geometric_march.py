@@ -28,15 +28,14 @@ takes about two minutes, and real time would need 0.5 ms a step, so the node can
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 
 from tunnel_sim.aero.moving import ring_normal_influence_compiled
 from tunnel_sim.aeroelastic.marchers.marching import MarchResult, MarchState, NewtonDivergence
+from tunnel_sim.arrays import Array
 
 __all__ = ["GeometricState", "march_geometric"]
 
-Array = NDArray[np.float64]
 
 
 class GeometricState:

@@ -30,15 +30,14 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from tunnel_sim.aeroelastic.options.aero_options import central_jacobian
 from tunnel_sim.aeroelastic.marchers.lco_response import disturb_first_mode, lco_result_of_march
 from tunnel_sim.aeroelastic.marchers.marching import MarchResult, MarchState, NewtonDivergence
+from tunnel_sim.arrays import Array
 
-__all__ = ["march_with_force", "FrozenVortexLift", "frozen_vortex_lift"]
+__all__ = ["march_with_force", "FrozenVortexLift", "frozen_vortex_lift", "simulate_lco_with_options"]
 
-Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -36,12 +36,12 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
 from tunnel_sim.aero.deformed import DeformedShape, deformed_steady_influence, deformed_vortex_system
 from tunnel_sim.aero.polhamus import LeadingEdgeVortexModel, build_leading_edge_vortex
 from tunnel_sim.aero.transfer import ModalTransfer
 from tunnel_sim.aero.uvlm import DiscreteVortexSystem
+from tunnel_sim.arrays import Array
 
 __all__ = ["AeroOptions", "build_aero_options", "OptionStaticDivergence", "active_options",
            "GEOMETRIC_MARCH_NOT_COMPILED", "DEFORMED_LATTICE_NOT_COMPILED", "central_jacobian"]
@@ -57,7 +57,6 @@ GEOMETRIC_MARCH_NOT_COMPILED = (
     "the theory"
 )
 
-Array = NDArray[np.float64]
 
 
 def central_jacobian(f, q: Array, relative_step: float = 1e-6) -> Array:

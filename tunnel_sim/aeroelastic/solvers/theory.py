@@ -48,7 +48,7 @@ class FlutterRecord:
         return asdict(self)
 
 
-LCO_THRESHOLD_OVER_H = 0.05
+_LCO_THRESHOLD_OVER_H = 0.05
 """A settled oscillation larger than this (half peak-to-peak, thicknesses) counts as a limit cycle; below it
 the disturbance has decayed (below flutter) and the record's amplitude is 0 and its frequency undefined."""
 
@@ -249,7 +249,7 @@ def lco_map(
                                  point_mode_values=point_values, point_m=point)
                 m, pm = r.metrics, r.point_metrics
                 assert pm is not None
-                if m.amplitude_over_h < LCO_THRESHOLD_OVER_H:
+                if m.amplitude_over_h < _LCO_THRESHOLD_OVER_H:
                     amp, freq, harm, status = 0.0, nan, {"2": nan, "3": nan}, "decayed"
                     amp_p, freq_p, ratio = 0.0, nan, nan
                 else:

@@ -34,13 +34,13 @@ from tunnel_sim.campaign.clearance.planner import ClearancePlanConfig, FlownDwel
 from tunnel_sim.campaign.clearance.settings import clearance_config_to_dict
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult
 from tunnel_sim.campaign.plan import campaign_script
-from tunnel_sim.campaign.postprocess import _post_process
-from tunnel_sim.campaign.processes import _check_processes, _Processes, _stop
+from tunnel_sim.campaign.postprocess import post_process
+from tunnel_sim.campaign.processes import check_processes, Processes, stop_processes
 
 __all__ = ["run_clearance_campaign", "fly_clearance", "plan_table_markdown"]
 
-PLAN_FILE = "clearance.json"
-RECORDS_DIR = "clearance"
+_PLAN_FILE = "clearance.json"
+_RECORDS_DIR = "clearance"
 
 
 def _calibration_script(opts: CampaignOptions) -> list[dict[str, Any]]:
@@ -71,7 +71,7 @@ def fly_clearance(opts: CampaignOptions, cfg: ClearancePlanConfig, link: NodeLin
         The node refused a command, died, or the link lost samples; the analysis process died.
     """
     plan = opts.plan
-    records = Path(opts.out_dir) / RECORDS_DIR
+    records = Path(opts.out_dir) / _RECORDS_DIR
     doc = {} if doc is None else doc
     doc.update({"config": clearance_config_to_dict(cfg), "channels": list(CHANNELS), "angles": []})
     t = plan.calibration_end_s
@@ -153,7 +153,7 @@ def plan_table_markdown(doc: dict[str, Any]) -> str:
     lines = ["## Clearance plan", "",
              "Flown by `tunnel-sim campaign --clearance`: after each dwell the modes were identified (both "
              "channels) and the flutter speed predicted; the next speed was chosen from the predictions alone "
-             f"(the plan does not know the model's flutter speed). Parameters and every prediction: `{PLAN_FILE}`.",
+             f"(the plan does not know the model's flutter speed). Parameters and every prediction: `{_PLAN_FILE}`.",
              ""]
     for angle in doc.get("angles", []):
         minutes = angle.get("simulated_s", 0.0) / 60.0
@@ -218,7 +218,7 @@ def run_clearance_campaign(opts: CampaignOptions, cfg: ClearancePlanConfig, log:
     result, script_path = _prepare(opts)
     out = result.out_dir
     t0 = time.perf_counter()
-    procs = _Processes(opts, out, result.recording)
+    procs = Processes(opts, out, result.recording)
     failure: str | None = None
     interrupted = False
     doc: dict[str, Any] = {}
@@ -230,7 +230,7 @@ def run_clearance_campaign(opts: CampaignOptions, cfg: ClearancePlanConfig, log:
         if predictor is None:
             predictor = ServicePredictor(out / "clearance-analysis.log")
         link.command("status", timeout_s=120.0)
-        fly_clearance(opts, cfg, link, predictor, log, speed_max, alive=lambda: _check_processes(procs, math.inf)[0],
+        fly_clearance(opts, cfg, link, predictor, log, speed_max, alive=lambda: check_processes(procs, math.inf)[0],
                       doc=doc)
     except KeyboardInterrupt:
         interrupted = True
@@ -247,13 +247,13 @@ def run_clearance_campaign(opts: CampaignOptions, cfg: ClearancePlanConfig, log:
             link.close()
         if own_predictor and predictor is not None:
             predictor.close()
-        failure = _stop(procs, opts, failure, interrupted)
+        failure = stop_processes(procs, opts, failure, interrupted)
         procs.close()
     result.timings_s["run"] = time.perf_counter() - t0
     if doc:  # also what was flown before a failure or Ctrl-C
         if failure or interrupted:
             doc["ended"] = "failed: " + failure.splitlines()[0] if failure else "interrupted"
-        (out / PLAN_FILE).write_text(strict_json.dumps(doc, indent=1), encoding="utf-8")
+        (out / _PLAN_FILE).write_text(strict_json.dumps(doc, indent=1), encoding="utf-8")
     if failure:
         raise CampaignError(failure + f"\nclearance: the recording {result.recording} holds what was flown")
     flown = sorted({float(d["speed_mps"]) for a in doc.get("angles", []) for d in a.get("dwells", [])})
@@ -264,9 +264,9 @@ def run_clearance_campaign(opts: CampaignOptions, cfg: ClearancePlanConfig, log:
     post = dataclasses.replace(opts, plan=dataclasses.replace(opts.plan, speeds_mps=tuple(flown)))
     (out / "plan.json").write_text(strict_json.dumps({**post.plan.__dict__, "clearance": True}, indent=1),
                                    encoding="utf-8")
-    _post_process(post, result, result.recording, log, None)
+    post_process(post, result, result.recording, log, None)
     if result.report is not None and result.report.exists():
         with result.report.open("a", encoding="utf-8") as fh:
             fh.write("\n" + plan_table_markdown(doc))
-    result.notes.append(f"clearance plan table: {out / PLAN_FILE}")
+    result.notes.append(f"clearance plan table: {out / _PLAN_FILE}")
     return result

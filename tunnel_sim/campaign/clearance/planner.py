@@ -34,7 +34,15 @@ from typing import Sequence
 
 from tunnel_sim.config import ConfigError
 
-__all__ = ["ClearancePlanConfig", "FlownDwell", "MethodPrediction", "Decision", "next_action", "PREDICTION_METHODS"]
+__all__ = [
+    "ClearancePlanConfig",
+    "FlownDwell",
+    "MethodPrediction",
+    "Decision",
+    "next_action",
+    "PREDICTION_METHODS",
+    "AIRWORTHINESS_FRACTION",
+]
 
 PREDICTION_METHODS = ("zimmerman_weissenburger", "arma_jury", "noiray_envelope")
 """The methods of ``analysis.prediction`` the plan reads by default, in the order it prefers their flutter

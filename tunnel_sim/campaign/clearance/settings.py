@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 from tunnel_sim.campaign.clearance.planner import ClearancePlanConfig
 from tunnel_sim.config import ConfigError
-from tunnel_sim.config_toml import _build, read_toml
+from tunnel_sim.config_toml import dataclass_from_dict, read_toml
 
 __all__ = ["load_clearance_config", "clearance_config_from_dict", "clearance_config_to_dict"]
 
@@ -33,7 +33,7 @@ def clearance_config_from_dict(data: Mapping[str, Any]) -> ClearancePlanConfig:
     """
     table = dict(data)
     methods = table.pop("methods", None)
-    cfg = _build(ClearancePlanConfig, table, "clearance")
+    cfg = dataclass_from_dict(ClearancePlanConfig, table, "clearance")
     if methods is None:
         return cfg
     if not isinstance(methods, list) or not all(isinstance(m, str) for m in methods):
