@@ -48,6 +48,8 @@ if _TYPE_CHECKING:
     from analysis.report.document import write_report
     from analysis.data.samples import SampleTable, sample_table
     from analysis.data.export import export_table
+    from analysis.data.frames import MissingOptionalDependency
+    from analysis.report.figure_data import dwell_series, normalised_amplitude_data, onset_data
     from analysis.prediction.identify import IdentifiedMode, DwellIdentification, identify_dwell
     from analysis.prediction.predict import predict_flutter
     from analysis.prediction.result import FlutterPrediction
@@ -80,6 +82,10 @@ _PUBLIC_MODULE_OF = {
     "SampleTable": "data.samples",
     "sample_table": "data.samples",
     "export_table": "data.export",
+    "MissingOptionalDependency": "data.frames",
+    "dwell_series": "report.figure_data",
+    "normalised_amplitude_data": "report.figure_data",
+    "onset_data": "report.figure_data",
     "IdentifiedMode": "prediction.identify",
     "DwellIdentification": "prediction.identify",
     "identify_dwell": "prediction.identify",
@@ -121,6 +127,10 @@ __all__ = [
     "SampleTable",
     "sample_table",
     "export_table",
+    "MissingOptionalDependency",
+    "dwell_series",
+    "normalised_amplitude_data",
+    "onset_data",
 ]
 
 

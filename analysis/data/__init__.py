@@ -12,13 +12,11 @@ export                 the table as CSV (no extra), Parquet or netCDF (``pip ins
 The names are loaded on first use (PEP 562).
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from typing import TYPE_CHECKING
+from daq.faces import lazy_face as _lazy_face
 
-from daq.faces import lazy_face
-
-if TYPE_CHECKING:
+if _TYPE_CHECKING:
     from analysis.data.export import EXPORT_FORMATS, export_table
     from analysis.data.frames import MissingOptionalDependency
     from analysis.data.opened import RecordingFile, open_recording
@@ -45,4 +43,4 @@ __all__ = [
 ]
 
 
-__getattr__, __dir__ = lazy_face(globals(), _MODULE_OF)
+__getattr__, __dir__ = _lazy_face(globals(), _MODULE_OF)

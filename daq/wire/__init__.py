@@ -64,13 +64,11 @@ The names are loaded on first use (PEP 562), so that importing a light module of
 (:mod:`daq.wire.session`, :mod:`daq.wire.strict_json`) does not load protobuf.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from typing import TYPE_CHECKING
+from daq.faces import lazy_face as _lazy_face
 
-from daq.faces import lazy_face
-
-if TYPE_CHECKING:
+if _TYPE_CHECKING:
     from daq.wire.commands import (COMMAND_PARAMS, INTERLOCK_ERROR, CommandError, decode_command, decode_reply,
                                    encode_command, encode_reply_error, encode_reply_ok, refusing_interlock)
     from daq.wire.encoding import JSON_ENCODING, PROTOBUF_ENCODING, decode, encoding_for, message_class_for_encoding
@@ -191,4 +189,4 @@ PUBLISHER_QOS: dict[str, str] = {"congestion_control": "BLOCK", "reliability": "
 ``zenoh.Reliability.RELIABLE``); the tunnel node overrides the congestion control with DROP."""
 
 
-__getattr__, __dir__ = lazy_face(globals(), _MODULE_OF)
+__getattr__, __dir__ = _lazy_face(globals(), _MODULE_OF)

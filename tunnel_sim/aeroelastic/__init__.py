@@ -5,13 +5,11 @@ The names below are loaded on first use (PEP 562), so that importing one module 
 the flutter search scipy.optimize).
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from typing import TYPE_CHECKING
+from daq.faces import lazy_face as _lazy_face
 
-from daq.faces import lazy_face
-
-if TYPE_CHECKING:
+if _TYPE_CHECKING:
     from tunnel_sim.aeroelastic.solvers.flutter import FlutterPoint, find_flutter, find_flutter_refined, growth_rate
     from tunnel_sim.aeroelastic.model.roots import RootSweep, root_sweep, roots_at_speed
     from tunnel_sim.aeroelastic.marchers.marching import MarchResult, MarchState, NewtonDivergence, march
@@ -59,4 +57,4 @@ __all__ = [
 ]
 
 
-__getattr__, __dir__ = lazy_face(globals(), _MODULE_OF)
+__getattr__, __dir__ = _lazy_face(globals(), _MODULE_OF)
