@@ -252,31 +252,68 @@ def _signature_errors(obj: object, params_text: str, where: str) -> list[str]:
     return errors
 
 
-def _page_signatures() -> list[tuple[str, str]]:
-    """(dotted name, parameter text) of every signature in a table row of the page."""
-    out: list[tuple[str, str]] = []
+def _exported(name: str) -> bool:
+    return any(name in importlib.import_module(face).__all__ for face in FACES)
+
+
+def _call_of(span: str) -> tuple[str, str] | None:
+    """``"name(a, b=(1, 2)) -> X"`` -> ("name", "a, b=(1, 2)"); None if the span is not one call."""
+    m = re.match(r"^([\w.]*)\(", span)
+    if m is None:
+        return None
+    depth, i = 1, m.end()
+    while depth and i < len(span):
+        depth += {"(": 1, ")": -1}.get(span[i], 0)
+        i += 1
+    rest = span[i:]
+    return (m.group(1), span[m.end():i - 1]) if depth == 0 and (not rest or rest.startswith(" -> ")) else None
+
+
+def _page_signatures() -> list[tuple[object, str, str]]:
+    """(callable, parameter text, where) of every call shown in a table row of the page: the row's own
+    names, the face names called inside it (``RecorderOptions(...)`` in ``Recorder``'s) and, on a class's row,
+    its methods (``.run(run_id=None, rig=None)``)."""
+    out: list[tuple[object, str, str]] = []
     for cells in _table_rows(BODY):
         if len(cells) < 2:
             continue
         names = re.findall(r"`([\w.]+)`", cells[0])
-        calls = re.findall(r"`([\w.]*)\((.*?)\)(?: -> [^`]*)?`", cells[1])
-        unnamed = [params for fn, params in calls if not fn]
+        text = " | ".join(cells[1:])
+        spans = re.findall(r"`([^`]+)`", text)
+        calls = [c for c in map(_call_of, spans) if c is not None]
+        n_unnamed, k_unnamed = sum(not fn for fn, _ in calls), 0
         for fn, params in calls:
+            if fn.startswith("."):
+                owner = _resolve(names[0])
+                if inspect.isclass(owner):
+                    out.append((getattr(owner, fn[1:]), params, f"{names[0]}{fn}"))
+                continue
             if fn:
                 target = next((n for n in names if n.split(".")[-1] == fn), None)
-            else:
-                target = names[unnamed.index(params)] if len(unnamed) == len(names) else None
-            if target is not None:  # else an example call of another name (RecorderOptions inside Recorder's)
-                out.append((target, params))
+                if target is None and _exported(fn):
+                    target = fn
+            else:  # `(cfg) -> dict`, `(cfg) -> str`: the row's names in order
+                target = names[k_unnamed] if n_unnamed == len(names) else None
+                k_unnamed += 1
+            if target is not None:
+                out.append((_resolve(target), params, target))
+        for span in spans:  # face calls nested in a call: `Recorder(session, RecorderOptions(out, ...))`
+            for m in re.finditer(r"(?<=[(, ])([A-Z]\w+)\(", span):
+                if _exported(m.group(1)) and not span.startswith(m.group(1) + "("):
+                    depth, i = 1, m.end()
+                    while depth and i < len(span):
+                        depth += {"(": 1, ")": -1}.get(span[i], 0)
+                        i += 1
+                    out.append((_resolve(m.group(1)), span[m.end():i - 1], m.group(1)))
     return out
 
 
 def test_every_signature_on_the_page_is_the_codes():
     signatures = _page_signatures()
-    assert len(signatures) >= 45, signatures
+    assert len(signatures) >= 65, [w for _, _, w in signatures]
     errors: list[str] = []
-    for name, params in signatures:
-        errors += _signature_errors(_resolve(name), params, name)
+    for obj, params, where in signatures:
+        errors += _signature_errors(obj, params, where)
     # the client's methods (their own table) and constructor
     from tunnel_sim.client import Tunnel
     section = BODY.split("## Driving the rig from Python")[1]
@@ -287,6 +324,42 @@ def test_every_signature_on_the_page_is_the_codes():
     (ctor,) = re.findall(r"^- `Tunnel\((.*?)\)`", section, flags=re.M)
     errors += _signature_errors(Tunnel, ctor.replace("connect=...", "connect").replace("rig=...", "rig"), "Tunnel")
     assert not errors, "\n".join(errors)
+
+
+def _has_attribute(cls: type, attr: str) -> bool:
+    if hasattr(cls, attr) or (dataclasses.is_dataclass(cls) and attr in {f.name for f in dataclasses.fields(cls)}):
+        return True
+    source = inspect.getsource(cls)  # an instance attribute set in __init__ or annotated in the class body
+    return re.search(rf"self\.{attr}\s*[:=]|^\s+{attr}\s*:", source, flags=re.M) is not None
+
+
+def _returned_class(fn: object) -> type | None:
+    annotation = inspect.signature(fn).return_annotation  # type: ignore[arg-type]
+    m = re.match(r"^(?:list\[)?(\w+)\]?$", annotation if isinstance(annotation, str) else annotation.__name__)
+    if m is None:
+        return None
+    module = sys.modules[fn.__module__]  # type: ignore[attr-defined]
+    found = getattr(module, m.group(1), None)
+    if found is None:  # imported for annotations only
+        imported = re.search(rf"from ([\w.]+) import [^\n]*\b{m.group(1)}\b", inspect.getsource(module))
+        found = getattr(importlib.import_module(imported.group(1)), m.group(1)) if imported else None
+    return found if inspect.isclass(found) and found.__module__ != "builtins" else None
+
+
+def test_every_attribute_the_page_lists_exists():
+    # `.name` in a row: an attribute of the row's class(es), or of the class its function returns
+    checked = 0
+    for cells in _table_rows(BODY):
+        names = re.findall(r"`([\w.]+)`", cells[0])
+        owners = [o for o in map(_resolve, names) if inspect.isclass(o)]
+        if not owners and names and callable(_resolve(names[0])):
+            owners = [c for c in [_returned_class(_resolve(names[0]))] if c is not None]
+        text = re.sub(r"`[^`]*?\.\w+\(", "`", " ".join(cells[1:]))  # not the calls (checked above)
+        for attr in dict.fromkeys(re.findall(r"(?<![\w.)\]])\.(\w+)", text)):
+            if owners:
+                assert any(_has_attribute(o, attr) for o in owners), f"{names}: no attribute {attr!r}"
+                checked += 1
+    assert checked >= 60, checked
 
 
 def test_the_signature_check_catches_a_wrong_page():
