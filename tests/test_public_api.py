@@ -346,6 +346,22 @@ def _returned_class(fn: object) -> type | None:
     return found if inspect.isclass(found) and found.__module__ != "builtins" else None
 
 
+def test_every_field_a_dataclass_row_lists_is_the_codes():
+    # "frozen dataclass: `a`, `..._b`, `c=3.0`": fields of that name (or ending so), defaults as the code's
+    rows = [cells for cells in _table_rows(BODY) if len(cells) > 1 and cells[1].startswith("frozen dataclass:")]
+    assert len(rows) >= 2
+    for cells in rows:
+        cls = _resolve(re.findall(r"`([\w.]+)`", cells[0])[0])
+        assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen, cells[0]  # type: ignore[union-attr]
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for span in re.findall(r"`([^`]+)`", cells[1].split(":", 1)[1]):
+            name, _, default = span.partition("=")
+            matching = [f for f in fields if f == name or (name.startswith("...") and f.endswith(name[3:]))]
+            assert matching, f"{cells[0]}: no field {name!r}"
+            if default:
+                assert ast.literal_eval(default) == fields[name].default, f"{cells[0]}: {span}"
+
+
 def test_every_attribute_the_page_lists_exists():
     # `.name` in a row: an attribute of the row's class(es), or of the class its function returns
     checked = 0
