@@ -9,8 +9,8 @@ name has one is private to its package). Three rules make that true and keep it 
 2. every top-level function, class and constant (any name a module binds outside its imports, dunders aside)
    that is not in its module's ``__all__`` has a leading underscore;
 3. a project module imports from another project module only what that module's ``__all__`` lists (or one of
-   its submodules): never an underscored name, never a name that merely passes through it, and an
-   underscored module only from inside its own package.
+   its submodules), and reads no other name through the module object: never an underscored name, never a
+   name that merely passes through it, and an underscored module only from inside its own package.
 
 Run as a script (``python tests/test_private_names.py``) it prints every breach, one per line.
 """
@@ -202,6 +202,34 @@ def _import_breaches(m: _Module, modules: dict[str, _Module], alls: dict[str, li
                 yield f"{_where(m, node.lineno)}: imports {what} {source}.{alias.name}"
 
 
+def _module_aliases(m: _Module, modules: dict[str, _Module]) -> dict[str, str]:
+    """Local name -> project module, for the modules ``m`` imports as a whole (``from daq.wire import keys``,
+    ``import tunnel_sim.commands as commands``)."""
+    out: dict[str, str] = {}
+    for node in ast.walk(m.tree):
+        if isinstance(node, ast.ImportFrom):
+            source = _absolute(m, node)
+            out |= {(a.asname or a.name): f"{source}.{a.name}" for a in node.names if f"{source}.{a.name}" in modules}
+        elif isinstance(node, ast.Import):
+            out |= {a.asname: a.name for a in node.names if a.asname and a.name in modules}
+    return out
+
+
+def _attribute_breaches(m: _Module, modules: dict[str, _Module], alls: dict[str, list[str] | None]) -> Iterator[str]:
+    """Rule 3 through a module object: ``module._name`` or ``module.name`` outside its ``__all__``."""
+    aliases = _module_aliases(m, modules)
+    for node in ast.walk(m.tree):
+        if not (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases):
+            continue
+        target = aliases[node.value.id]
+        if f"{target}.{node.attr}" in modules or _inside(m.name, target) or (
+                node.attr.startswith("__") and node.attr.endswith("__")):
+            continue
+        if node.attr not in (alls[target] or []):
+            what = "the underscored" if _is_private(node.attr) else "a name outside __all__:"
+            yield f"{_where(m, node.lineno)}: reads {what} {target}.{node.attr}"
+
+
 def breaches(root: Path = ROOT) -> list[str]:
     """Every breach of the three rules in the tree at ``root``, ``path:line: what``."""
     modules = _modules(root)
@@ -210,6 +238,7 @@ def breaches(root: Path = ROOT) -> list[str]:
     for name, m in modules.items():
         out.extend(_definition_breaches(m, alls[name]))
         out.extend(_import_breaches(m, modules, alls))
+        out.extend(_attribute_breaches(m, modules, alls))
     return out
 
 
@@ -231,7 +260,9 @@ def test_the_rules_catch_each_kind_of_breach(tmp_path):
         "daq/sub/__init__.py": "",
         "daq/sub/user.py": ('__all__ = []\nfrom daq.store import _private, STRAY, LIMIT\nfrom daq._util import helper\n'
                             'from daq.store import open as _open\nfrom ..store import Visible\n'
-                            'def _f():\n    from daq.store import public_helper\n'),
+                            'def _f():\n    from daq.store import public_helper\n'
+                            'from daq import store\nimport daq.store as st\n'
+                            'def _g():\n    return store._private, st.LIMIT, st.STRAY, store.__doc__\n'),
         "tunnel_sim/__init__.py": "__all__: list[str] = []\nimport daq._util\n",
     }
     for rel, text in files.items():
@@ -251,10 +282,12 @@ def test_the_rules_catch_each_kind_of_breach(tmp_path):
         "imports a name outside __all__: daq.store.Visible",          # relative, resolved
         "imports a name outside __all__: daq.store.public_helper",    # inside a function too
         "imports the private module daq._util",                       # from another package
+        "reads the underscored daq.store._private",                   # through the module object
+        "reads a name outside __all__: daq.store.STRAY",
     }, found
     # `from daq._util import helper` in daq/store.py and daq/sub/user.py, `from daq import _util`: inside daq,
     # allowed; `import daq._util` from tunnel_sim is not
-    assert sum("daq/sub/user.py" in line for line in breaches(tmp_path)) == 4
+    assert sum("daq/sub/user.py" in line for line in breaches(tmp_path)) == 6
 
 
 if __name__ == "__main__":
