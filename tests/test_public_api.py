@@ -8,8 +8,10 @@ are checked: every name the page imports or shows from a face is in that face's 
 module-level rules (an ``__all__`` everywhere, the rest underscored) are ``tests/test_private_names.py``'s.
 
 The examples of docs/API.md that run in seconds (the configuration, modes and V-g, a node and a recorder on
-loopback, the sample recording's) are run as written, the node's fixed port swapped for a free one; the
-campaign, the fleet and the rig client are run by ``tests/test_examples.py`` from ``examples/``.
+loopback, the sample recording's, the rig client against a node of the test's own) are run as written, the
+fixed port 7447 swapped for a free one, and their comments' numbers and messages checked. The campaign and
+the fleet take minutes: their calls are bound to the code's signatures here without running, and the
+campaign runs from ``examples/`` (``tests/test_examples.py``, marked slow); the fleet block is run by no test.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import re
 import socket
 import subprocess
 import sys
+import threading
 import types
 from pathlib import Path
 
@@ -458,3 +461,47 @@ def test_the_node_and_recorder_example_records_the_run(tmp_path, monkeypatch):
     assert info["summary"]["end_reason"] == "run ended" and len(info["runs"]) == 1
     (accelerometer,) = [c for c in info["channels"] if c["topic"] == "vwt/default/sensor/accelerometer"]
     assert accelerometer["samples"] == 4 * 2000  # the example's duration_s=4.0 at the DAQ's 2 kHz
+
+
+def test_the_client_example_drives_a_node_and_is_refused_as_its_comment_says(capsys):
+    from daq import open_session, zenoh_config
+    from tunnel_sim import RigSimulation, SimConfig, TunnelNode, build_setup
+
+    code = _block("from tunnel_sim.client import NoReply, Refused, Tunnel")
+    endpoint = f"tcp/127.0.0.1:{_free_tcp_port()}"
+    session = open_session(zenoh_config(listen=[endpoint]))
+    node = TunnelNode(session, RigSimulation(build_setup(SimConfig()), seed=1, aero_model="rom"), rig="default")
+    thread = threading.Thread(target=node.run, daemon=True)
+    thread.start()
+    try:
+        assert '"tcp/127.0.0.1:7447"' in code
+        exec(compile(code.replace('"tcp/127.0.0.1:7447"', f'"{endpoint}"'), "docs/API.md", "exec"),
+             {"__name__": "api_example"})
+    finally:
+        node.stop_requested.set()
+        thread.join(30)
+        node.close()
+        session.close()
+    (said,) = re.findall(r"print\(exc\.interlock, exc\.kind, exc\)\s+# (.*?)\.\.\.", code)
+    assert capsys.readouterr().out.startswith(said), said
+
+
+def test_every_call_of_a_face_name_in_the_examples_binds_to_its_signature():
+    # the slow examples (campaign, fleet) are not run here: their calls must at least fit the code
+    bound = 0
+    for code in _blocks():
+        tree = ast.parse(code)
+        imported = {a.asname or a.name: f"{n.module}.{a.name}" for n in ast.walk(tree)
+                    if isinstance(n, ast.ImportFrom) and n.module in FACES for a in n.names}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in imported:
+                target = _resolve(imported[node.func.id])
+                if not callable(target) or any(isinstance(a, ast.Starred) for a in node.args):
+                    continue
+                keywords = {k.arg: None for k in node.keywords if k.arg is not None}
+                try:
+                    inspect.signature(target).bind(*[None] * len(node.args), **keywords)  # type: ignore[arg-type]
+                except TypeError as exc:
+                    raise AssertionError(f"docs/API.md: {ast.unparse(node)[:120]}: {exc}") from None
+                bound += 1
+    assert bound >= 25, bound
