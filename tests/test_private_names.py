@@ -243,6 +243,7 @@ def breaches(root: Path = ROOT) -> list[str]:
 
 
 def test_every_module_has_an_all_and_everything_else_is_underscored():
+    assert len(_modules(ROOT)) > 200  # the whole tree was read
     found = breaches()
     assert not found, f"{len(found)} breaches of the naming rules:\n" + "\n".join(found)
 
