@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tunnel_sim.fleet.heartbeat import Heartbeat, HeartbeatWatch
-from tunnel_sim.fleet.runner import LOCAL_CLUSTER_QUIET, FleetOptions, _Cluster
+from tunnel_sim.fleet.runner import LOCAL_CLUSTER_QUIET, FleetOptions, FleetCluster
 
 
 def _config_on_worker(keys: tuple[str, ...], dask_worker=None) -> dict[str, object]:
@@ -40,7 +40,7 @@ def _watch_on_worker(name: str, timeout_s: float) -> list[tuple[float, bool]]:
 
 @pytest.mark.e2e
 def test_the_local_cluster_is_quiet_and_a_stopped_heartbeat_orphans_a_member(tmp_path: Path):
-    cluster = _Cluster(FleetOptions(out_dir=tmp_path, workers=1))
+    cluster = FleetCluster(FleetOptions(out_dir=tmp_path, workers=1))
     try:
         client = cluster.client
         (config,) = client.run(_config_on_worker, tuple(LOCAL_CLUSTER_QUIET)).values()

@@ -4,8 +4,8 @@ every member, its status and its results.
 
 Typical use from Python::
 
-    from tunnel_sim.campaign import CampaignPlan
-    from tunnel_sim.config_toml import dump_toml, load_config
+    from pathlib import Path
+    from tunnel_sim import CampaignPlan, dump_toml, load_config
     from tunnel_sim.fleet import FleetOptions, FleetSpec, run_fleet
 
     base = load_config(None)
@@ -19,11 +19,11 @@ started once per member) and a worker's import of :mod:`tunnel_sim.fleet.member`
 the configuration and ``distributed`` through this package.
 """
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 
-from daq._lazy import lazy_face
+from daq.faces import lazy_face as _lazy_face
 
-if TYPE_CHECKING:
+if _TYPE_CHECKING:
     from tunnel_sim.fleet.runner import FLEET_FILE, FleetOptions, FleetResult, check_out_dir, run_fleet
     from tunnel_sim.fleet.spec import FleetError, FleetSpec, Member, members_of, parse_seeds, parse_vary
 
@@ -34,4 +34,4 @@ _MODULE_OF.update({name: "spec" for name in ("FleetError", "FleetSpec", "Member"
 __all__ = ["FLEET_FILE", "FleetError", "FleetOptions", "FleetResult", "FleetSpec", "Member", "check_out_dir",
            "members_of", "parse_seeds", "parse_vary", "run_fleet"]
 
-__getattr__, __dir__ = lazy_face(globals(), _MODULE_OF)
+__getattr__, __dir__ = _lazy_face(globals(), _MODULE_OF)

@@ -47,6 +47,7 @@ __all__ = [
     "FLEET_FORMAT",
     "FleetCluster",
     "describe_error",
+    "LOCAL_CLUSTER_QUIET",
 ]
 
 FLEET_FILE = "fleet.json"
