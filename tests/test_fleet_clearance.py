@@ -14,7 +14,7 @@ import pytest
 from tunnel_sim.cli import main as tunnel_sim_main
 from tunnel_sim.fleet import FleetError, FleetSpec
 from tunnel_sim.fleet.results import member_results
-from support.processes import processes_naming
+from support.dask_cluster import fleet_processes
 
 BASE = ["--model", "rom", "--alphas", "0", "--no-theory", "--no-replay"]
 
@@ -112,5 +112,5 @@ def test_a_clearance_fleet_flies_the_plan_and_reports_what_it_flew(tmp_path):
     assert res["clearance"]["simulated_s"] == pytest.approx(angle["simulated_s"])
     assert [p["method"] for p in res["predictions"]] == [p["method"] for p in angle["final_predictions"]]
     assert all(p["method"] for p in res["predictions"])
-    left = processes_naming(out)
+    left = fleet_processes(out)
     assert not left, left
