@@ -334,7 +334,7 @@ def test_a_member_whose_worker_dies_twice_is_marked_failed(tmp_path):
         for g in _guards(out):
             if g.pid not in kills:
                 cmdline = g.cmdline()
-                sockets[g.pid] = Path(cmdline[cmdline.index("--remove") + 1])
+                sockets[g.pid] = Path(cmdline[cmdline.index("--private-dir") + 1])
                 kills.append(g.pid)
                 os.kill(g.ppid(), signal.SIGKILL)
 

@@ -1,12 +1,14 @@
-"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID [--remove DIR] -- COMMAND...``.
+"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID [--private-dir DIR] -- COMMAND...``.
 
 The member (``tunnel-sim campaign``, its tunnel node, its DAQ, its analysis processes) runs in a session of its
 own, so that a signal to the fleet or its worker never reaches it half-way and so that it can be ended as one
 process group. This guard is the group's leader: it starts COMMAND in its group and waits for it; when the
 process that started it (the Dask worker, ``--parent``) is gone -- killed with SIGKILL, say, when nothing can
 clean up after it -- or when the guard is sent SIGTERM, SIGINT or SIGHUP, it kills the whole group, itself
-included, after removing DIR (the member's private Zenoh socket folder, which nobody else would remove then).
-Its exit status is COMMAND's (or 128 + the signal that ended it).
+included. DIR (the member's private Zenoh socket folder) is the guard's: it creates it (mode 0700; a DIR that
+exists already is refused, exit status 2) before COMMAND starts and removes it however it ends, so that a worker
+killed at any moment leaves no folder behind (before the guard started there is none yet). Its exit status is
+COMMAND's (or 128 + the signal that ended it).
 
 Kept to the standard library and quick to start: it is on every member's path.
 """
@@ -29,17 +31,22 @@ _POLL_S = 0.25
 _REMOVE: list[str] = []
 
 
-def _kill_group() -> None:
+def _remove_private() -> None:
     for folder in _REMOVE:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def _kill_group() -> None:
+    _remove_private()
     os.killpg(os.getpgrp(), signal.SIGKILL)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = "usage: python -m tunnel_sim.fleet.guard --parent PID [--remove DIR] -- COMMAND..."
-    if len(argv) >= 4 and argv[2] == "--remove":
-        _REMOVE.append(argv[3])
+    usage = "usage: python -m tunnel_sim.fleet.guard --parent PID [--private-dir DIR] -- COMMAND..."
+    private_dir = None
+    if len(argv) >= 4 and argv[2] == "--private-dir":
+        private_dir = argv[3]
         del argv[2:4]
     if len(argv) < 4 or argv[0] != "--parent" or argv[2] != "--":
         print(usage, file=sys.stderr)
@@ -51,10 +58,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
         signal.signal(sig, lambda *_: _kill_group())
-    child = subprocess.Popen(argv[3:])
+    if private_dir is not None:
+        try:
+            os.mkdir(private_dir, 0o700)
+        except OSError as exc:
+            print(f"tunnel_sim.fleet.guard: --private-dir {private_dir!r}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        _REMOVE.append(private_dir)
+    try:
+        child = subprocess.Popen(argv[3:])
+    except OSError as exc:
+        print(f"tunnel_sim.fleet.guard: cannot start {argv[3]!r}: {exc.strerror or exc}", file=sys.stderr)
+        _remove_private()
+        return 127
     while True:
         try:
             code = child.wait(timeout=_POLL_S)
+            _remove_private()
             return code if code >= 0 else 128 - code
         except subprocess.TimeoutExpired:
             pass

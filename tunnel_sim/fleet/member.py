@@ -16,6 +16,10 @@ any worker that has the package can run it). It
 4. on success reads the results and writes ``member.json`` and then ``manifest.json`` (sha256 of every file),
    which ``--resume`` verifies.
 
+When the fleet asks it to (``model_flutter`` in the task: the first member of each configuration), the member
+also computes its configuration's flutter speeds (:class:`~tunnel_sim.fleet.model_flutter.ModelFlutterRun`,
+under a guard of its own) while its campaign flies, and waits for both.
+
 A run the worker's death interrupted is started again by the scheduler; the attempts are counted in
 ``<fleet>/.attempts/<member>.json`` (per fleet invocation), and a third start (the worker died twice) returns
 a failure instead of running again, whatever the scheduler's ``allowed-failures``.
@@ -24,6 +28,7 @@ a failure instead of running again, whatever the scheduler's ``allowed-failures`
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -37,6 +42,7 @@ from typing import Any
 from daq.wire import strict_json
 from tunnel_sim.fleet.heartbeat import TIMEOUT_S, HeartbeatWatch, worker_client_or_none
 from tunnel_sim.fleet.manifest import write_json_atomic, write_manifest
+from tunnel_sim.fleet.model_flutter import ModelFlutterRun
 from tunnel_sim.fleet.results import first_failure, member_results
 
 __all__ = ["run_member", "member_identity", "MAX_ATTEMPTS", "free_endpoint"]
@@ -55,13 +61,16 @@ def member_identity(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def free_endpoint(kind: str) -> tuple[str, Path | None]:
-    """A Zenoh endpoint of its own for one member: ``(endpoint, folder to remove afterwards or None)``.
+    """A Zenoh endpoint of its own for one member: ``(endpoint, private folder or None)``.
 
-    ``unix``: a socket in a new private folder under the system's temporary directory (short: a socket path is
-    limited to about 100 bytes, and a member's folder may be deep). ``tcp``: a loopback port free now.
+    ``unix``: a socket in a private folder under the system's temporary directory, named here but *not
+    created*: the member's guard creates it (mode 0700, refusing one that exists) and removes it however the
+    member ends (:mod:`tunnel_sim.fleet.guard`), so that a worker killed before the guard started leaves
+    nothing behind. The name is short (a socket path is limited to about 100 bytes, and a member's folder may
+    be deep) and unguessable. ``tcp``: a loopback port free now.
     """
     if kind == "unix":
-        folder = Path(tempfile.mkdtemp(prefix="tsfleet-"))
+        folder = Path(tempfile.gettempdir()) / f"tsfleet-{secrets.token_hex(8)}"
         return f"unixsock-stream/{folder / 'zenoh.sock'}", folder
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -122,13 +131,17 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
         ``timeout_s``, ``token`` (this fleet run), ``cancel_event`` (name of a Dask event, or None),
         ``heartbeat`` (name of the client's heartbeat variable, or None), ``heartbeat_timeout_s``,
         ``python`` (interpreter to use, or None for this one's), ``clearance_toml`` (optional: the clearance
-        plan's ``[clearance]`` table, written to ``clearance.toml`` and passed as ``--clearance-config``).
+        plan's ``[clearance]`` table, written to ``clearance.toml`` and passed as ``--clearance-config``),
+        ``model_flutter`` (optional: ``{"model", "alphas_deg"}``, the model's flutter speeds of this member's
+        configuration to compute beside its campaign, :class:`~tunnel_sim.fleet.model_flutter.ModelFlutterRun`).
 
     Returns
     -------
     dict
         ``status`` (``complete``, ``failed``, ``cancelled``), ``reason``, ``wall_time_s``, ``attempt``,
-        ``host``, ``exit_code``, ``results`` (per angle, see :mod:`tunnel_sim.fleet.results`).
+        ``host``, ``exit_code``, ``results`` (per angle, see :mod:`tunnel_sim.fleet.results`), and with
+        ``model_flutter`` asked for (unless cancelled) ``model_flutter``: ``[{"config_sha256", "model",
+        "alpha_deg", "flutter_speed_mps", "flutter_frequency_hz", "status"}]``.
     """
     t0 = time.perf_counter()
     folder = Path(task["directory"])
@@ -150,23 +163,33 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
         campaign += ["--clearance-config", str(folder / "clearance.toml")]
     cmd = [python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid())]
     if sock_dir is not None:
-        cmd += ["--remove", str(sock_dir)]
+        cmd += ["--private-dir", str(sock_dir)]
     cmd += ["--"] + campaign
     log_path = folder / "member.log"
     deadline = time.monotonic() + float(task.get("timeout_s", 3600.0))
     watch = HeartbeatWatch(worker_client_or_none(), task.get("heartbeat"), task.get("cancel_event"),
                            timeout_s=float(task.get("heartbeat_timeout_s", TIMEOUT_S)))
+    flutter: ModelFlutterRun | None = None
     try:
         with log_path.open("w", encoding="utf-8") as log:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                     start_new_session=True, cwd=str(folder), env=_member_environment())
+            wanted = task.get("model_flutter")
+            if wanted:  # beside the campaign, which seldom keeps two cores busy
+                flutter = ModelFlutterRun(task["config_toml"], wanted["model"], wanted["alphas_deg"], python=python,
+                                          work_dir=Path(task["fleet_dir"]) / ".model-flutter" / task["name"])
             try:
-                while True:
-                    try:
-                        code = proc.wait(timeout=0.25)
+                code = None
+                while True:  # the campaign, and the model's flutter speeds beside it
+                    if code is None:
+                        try:
+                            code = proc.wait(timeout=0.25)
+                        except subprocess.TimeoutExpired:
+                            pass
+                    elif flutter is not None:
+                        flutter.wait(timeout_s=0.25)
+                    if code is not None and (flutter is None or flutter.done()):
                         break
-                    except subprocess.TimeoutExpired:
-                        pass
                     stop = None
                     if time.monotonic() > deadline:
                         stop = ("failed", f"did not finish within {float(task.get('timeout_s', 3600.0)):g} s of "
@@ -178,11 +201,18 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
                     if stop is not None:
                         out["status"], out["reason"] = stop
                         _kill_group(proc.pid)
+                        if flutter is not None:
+                            flutter.kill()
+                            flutter = None
                         proc.wait()
                         return out
             finally:
                 watch.stop()
                 _kill_group(proc.pid)  # whatever of the member still runs (normally nothing)
+        if flutter is not None:  # the configuration's, whatever became of the campaign
+            out["model_flutter"] = [{"config_sha256": task["config_sha256"], "model": task["model_flutter"]["model"],
+                                     **rec} for rec in flutter.records()]
+            flutter = None
         out["exit_code"] = code
         if code not in _OK_CODES:
             out["reason"] = f"tunnel-sim campaign exit {code}: {first_failure(log_path)}"
@@ -197,6 +227,8 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
         write_manifest(folder, member_identity(task))
         return out
     finally:
+        if flutter is not None:  # an exception on the way: nothing of the member outlives it
+            flutter.kill()
         out["wall_time_s"] = time.perf_counter() - t0
         if sock_dir is not None:
             shutil.rmtree(sock_dir, ignore_errors=True)

@@ -9,8 +9,10 @@ An orchestration shell (cluster, files, subprocesses on the workers). :func:`run
 3. connects to the scheduler (an unreachable one is a :class:`FleetError` within ``connect_timeout_s``) or
    starts a ``LocalCluster`` whose scheduler gives a task up after its worker died twice
    (``distributed.scheduler.allowed-failures`` 1: the member is retried once elsewhere, then marked failed);
-4. submits one :func:`tunnel_sim.fleet.member.run_member` per member and one
-   :func:`tunnel_sim.fleet.model_flutter.model_flutter` per distinct configuration and angle;
+4. submits one :func:`tunnel_sim.fleet.member.run_member` per member; the model's flutter speed of each distinct
+   configuration and angle is computed beside the first member that flies it (on its worker, while its campaign
+   runs: no slot of its own), or as a :func:`tunnel_sim.fleet.model_flutter.model_flutter` task when no member
+   to run has it (a resumed fleet) or that member did not compute it (its worker died);
 5. keeps a heartbeat (:mod:`tunnel_sim.fleet.heartbeat`) by which a member ends itself once this client is
    gone, and follows them, writing ``fleet.json`` (atomically) as each finishes, with a progress line: members done,
    running, failed, and an estimate of the time left;
@@ -48,6 +50,7 @@ __all__ = [
     "FleetCluster",
     "describe_error",
     "LOCAL_CLUSTER_QUIET",
+    "assign_model_flutter",
 ]
 
 FLEET_FILE = "fleet.json"
@@ -356,22 +359,21 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
             result, side_tasks, token, status) -> None:
     client = cluster.client
     t0 = time.perf_counter()
+    standalone = assign_model_flutter(spec, opts, members, to_run, tasks, doc)
     futures = {}
     for m in to_run:
         futures[client.submit(run_member, tasks[m.name], key=f"fleet-member-{m.name}-{tasks[m.name]['token']}",
                               pure=False, retries=0)] = m.name
         entries[m.name]["status"] = "queued"
-    flutter_futures = {}
-    if opts.model_flutter:
-        wanted = {(m.config_sha256, a): m.config_toml for m in members
-                  for a in (spec.plan.alphas_deg if m.alpha_deg is None else (m.alpha_deg,))}
-        known = {(r["config_sha256"], r["alpha_deg"]) for r in doc["model_flutter"]}
-        for (sha, alpha), toml_text in wanted.items():
-            if (sha, alpha) in known:
-                continue
+    flutter_futures: dict[Any, tuple[str, float]] = {}
+
+    def submit_flutter(keys: dict[tuple[str, float], str]) -> None:
+        for (sha, alpha), toml_text in keys.items():
             f = client.submit(model_flutter, toml_text, spec.model, alpha, key=f"fleet-flutter-{sha[:16]}-{alpha:g}-"
                               f"{token}", pure=False, priority=-1)
             flutter_futures[f] = (sha, alpha)
+
+    submit_flutter(standalone)
     # below the members: they fill the workers first, the side tasks the slots the last round leaves idle
     side = {client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False, priority=-1): name
             for name, (fn, args) in side_tasks.items()}
@@ -386,7 +388,7 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
                     result.side_results[name] = ("ok", f.result())
                 except Exception as exc:
                     result.side_results[name] = ("error", describe_error(exc))
-            changed = _collect_members(futures, entries, walls, log)
+            changed = _collect_members(futures, entries, walls, log, doc, submit_flutter, tasks)
             changed = _collect_flutter(flutter_futures, doc, spec.model) or changed
             running_keys = cluster.running_keys()
             now = time.perf_counter()
@@ -426,8 +428,31 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
     doc["status"] = "complete" if _counts(doc)["failed"] == 0 else "failed"
 
 
-def _collect_members(futures: dict, entries: dict, walls: list[float], log: Callable[[str], None]) -> bool:
-    """Record the members that finished (and drop their futures); True if any did."""
+def assign_model_flutter(spec: FleetSpec, opts: FleetOptions, members: list[Member], to_run: list[Member],
+                          tasks: dict[str, dict[str, Any]], doc: dict[str, Any]) -> dict[tuple[str, float], str]:
+    """Who computes each model flutter speed the fleet does not know yet: the first member to run with that
+    configuration (``model_flutter`` in its task: beside its campaign, on its worker), else a task of its own.
+    Returns the latter, ``{(config_sha256, alpha_deg): config_toml}``."""
+    if not opts.model_flutter:
+        return {}
+    known = {(r["config_sha256"], r["alpha_deg"]) for r in doc["model_flutter"]}
+    wanted = {(m.config_sha256, a): m.config_toml for m in members
+              for a in (spec.plan.alphas_deg if m.alpha_deg is None else (m.alpha_deg,))
+              if (m.config_sha256, a) not in known}
+    for m in to_run:
+        alphas = [a for a in (spec.plan.alphas_deg if m.alpha_deg is None else (m.alpha_deg,))
+                  if wanted.pop((m.config_sha256, a), None) is not None]
+        if alphas:
+            tasks[m.name]["model_flutter"] = {"model": spec.model, "alphas_deg": alphas}
+    return wanted
+
+
+def _collect_members(futures: dict, entries: dict, walls: list[float], log: Callable[[str], None],
+                     doc: dict[str, Any], submit_flutter: Callable[[dict[tuple[str, float], str]], None],
+                     tasks: dict[str, dict[str, Any]]) -> bool:
+    """Record the members that finished (and drop their futures), and the model flutter speeds they computed
+    (those a member was to compute and did not, the fleet then computes as tasks of their own); True if any
+    member finished."""
     changed = False
     for f in [f for f in futures if f.done()]:
         name = futures.pop(f)
@@ -436,6 +461,15 @@ def _collect_members(futures: dict, entries: dict, walls: list[float], log: Call
             outcome = f.result()
         except Exception as exc:  # KilledWorker, a lost scheduler...
             outcome = {"status": "failed", "reason": describe_error(exc), "attempt": 2}
+        wanted = tasks[name].get("model_flutter")
+        if wanted:
+            records = [r for r in outcome.get("model_flutter") or [] if isinstance(r, dict)]
+            _merge_model_flutter(doc, records)
+            done = {r.get("alpha_deg") for r in records}
+            missing = {(tasks[name]["config_sha256"], a): tasks[name]["config_toml"] for a in wanted["alphas_deg"]
+                       if a not in done}
+            if missing and outcome["status"] != "cancelled":
+                submit_flutter(missing)
         entry.update(status=outcome["status"], reason=outcome.get("reason") or None,
                      wall_time_s=outcome.get("wall_time_s"), attempts=outcome.get("attempt"),
                      host=outcome.get("host"), results=outcome.get("results") or [])
