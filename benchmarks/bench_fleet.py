@@ -120,14 +120,18 @@ def main() -> None:
     print(f"  analysis fleet (report)             {t_report:7.1f} s")
     t0 = time.perf_counter()
     model_flutter(spec.base_config_toml, "rom", 0.0)
-    print(f"  the model's flutter speed, one task  {time.perf_counter() - t0:7.1f} s (timed here once; a task of "
-          f"the fleet, on a worker, part of its overhead)")
+    print(f"  the model's flutter speed, alone     {time.perf_counter() - t0:7.1f} s (timed here once; the fleet "
+          f"computes it beside its first member, at nice 19)")
     print(f"  model flutter speed (per config)    {doc1['model_flutter'][0]['flutter_speed_mps']:.3f} m/s")
     scaling = t1 / (2.0 * t2)
     print(f"scaling 1 -> 2 workers: T1 / (2 T2) = {scaling:.2f} of ideal (target >= 0.85)")
     overhead_1 = (t1 + t_report - members_sum_1) / members_sum_1
-    print(f"fleet overhead, 1 worker: (fleet + report - members' time) / members' time = {overhead_1 * 100:.1f} % "
-          f"(target <= 5 %)")
+    strict_1 = (t1 + t_report - t_plain) / t_plain
+    # the members' time as the same campaigns take alone, by hand: what the fleet costs beyond them, whoever
+    # does it (a member that computes the model's flutter speed beside its campaign is slower by what it steals)
+    print(f"fleet overhead, 1 worker: (fleet + report - the same members as plain campaigns) / their time = "
+          f"{strict_1 * 100:.1f} % (target <= 5 %); against the members' own wall times in the fleet "
+          f"(which include the model's flutter speed and the guards): {overhead_1 * 100:.1f} %")
     print(f"fleet, 1 worker / plain campaigns one after another = {t1 / t_plain:.2f}")
     print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}")
     _breakdown(alone, {n: tree for n, (_, _, tree) in runs.items()}, t1, len(seeds))

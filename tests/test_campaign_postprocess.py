@@ -119,6 +119,8 @@ def test_one_report_process_gives_the_onset_and_the_report_after_the_calibration
     assert times["calibrate"][1] <= times["report"][0], "the report waits for the calibration"
     args = json.loads((fake_analysis / "args-report-default").read_text())
     assert args[args.index("--flutter-json") + 1] == str(out / "flutter.json")
+    # one rig: its report takes the slot a second rig would have had, for its dwells (the same results)
+    assert args[args.index("--jobs") + 1] == str(postprocess.ANALYSIS_JOBS)
     steps = {s["name"]: s for s in summary["steps"]}
     assert 0.0 <= steps["flutter:default"]["seconds"] <= steps["report:default"]["seconds"] + 1.0
     assert steps["flutter:default"]["log"] == str(out / "analysis-report.log")
@@ -165,6 +167,9 @@ def test_failures_stay_isolated_and_steps_keep_the_sequential_order(tmp_path, fa
     assert not (out / "rigB" / "report" / "report.md").exists() and not (out / "rigB" / "flutter.json").exists()
     assert not (out / "rigC" / "report").exists()
     assert result.calibration == out / "rigA" / "calibration.json"
+    # as many rigs as slots or more: each report identifies its dwells in one process
+    args = json.loads((fake_analysis / "args-report-rigA").read_text())
+    assert args[args.index("--jobs") + 1] == "1"
     # never more than ANALYSIS_JOBS analysis processes at once
     intervals = [(t0, t1) for _, _, t0, t1 in _timeline(fake_analysis)]
     most = max(sum(1 for a0, a1 in intervals if a0 <= t < a1) for t, _ in intervals)

@@ -4,7 +4,8 @@ their outputs.
 
 The analysis steps are separate processes, run :data:`ANALYSIS_JOBS` at a time: every rig's calibration
 starts at once, then its report, which also writes the flutter onset (``analysis report --flutter-json``:
-the dwell analysis, the larger part of both, done once). Their outcomes are recorded in the sequential order
+the dwell analysis, the larger part of both, done once); with fewer rigs than slots each report identifies
+its dwells in the slots left over (``--jobs``: one rig, two processes). Their outcomes are recorded in the sequential order
 whatever order they finish in (per rig calibrate, flutter, report), so summary.json reads the same as when
 they ran one after another.
 
@@ -132,10 +133,12 @@ class _RigAnalysis:
 
 def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None, log: Callable[[str], None],
                  slots: threading.Semaphore,
-                 on_calibrated: Callable[[str, Path | None], None] | None = None) -> _RigAnalysis:
+                 on_calibrated: Callable[[str, Path | None], None] | None = None,
+                 report_jobs: int = 1) -> _RigAnalysis:
     """calibrate, then the report, which also writes the onset document (``--flutter-json``): one dwell
-    analysis for both. Each process holds one of ``slots`` while it runs. ``on_calibrated(rig, calibration or
-    None)`` is called between the two.
+    analysis for both. Each process holds one of ``slots`` while it runs; the report identifies its dwells in
+    ``report_jobs`` processes (``analysis report --jobs``). ``on_calibrated(rig, calibration or None)`` is
+    called between the two.
 
     The flutter step is ok when the report process wrote ``flutter.json`` (it does so before its figures, so
     a failed figure costs the report, not the onset); its seconds are those until the file was there.
@@ -160,7 +163,7 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
     onset_path.unlink(missing_ok=True)  # only this run's onset counts
     report_log = where / "analysis-report.log"
     report_cmd = analysis + ["report", str(recording), "--calibration", str(cal), "--out", str(where / "report"),
-                             "--flutter-json", str(onset_path)] + sel
+                             "--flutter-json", str(onset_path), "--jobs", str(max(1, int(report_jobs)))] + sel
     if theory_dir is not None:
         report_cmd += ["--theory", str(theory_dir)]
     started_at = time.time()
@@ -186,11 +189,15 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
 def _analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path, theory_dir: Path | None,
                   log: Callable[[str], None], jobs: int = ANALYSIS_JOBS,
                   on_calibrated: Callable[[str, Path | None], None] | None = None) -> list[_RigAnalysis]:
-    """Every rig's :func:`_analyse_rig`, at most ``jobs`` analysis processes at a time; in the order of ``rigs``."""
+    """Every rig's :func:`_analyse_rig`, at most ``jobs`` analysis processes at a time; in the order of ``rigs``.
+
+    The slots a rig's report would leave idle (fewer rigs than ``jobs``: one rig on two cores) are its own:
+    each report identifies its dwells in ``jobs // len(rigs)`` processes (at least one; the same results)."""
     slots = threading.Semaphore(max(1, int(jobs)))
+    report_jobs = max(1, int(jobs) // max(1, len(rigs)))
     with ThreadPoolExecutor(max_workers=max(1, len(rigs))) as pool:
-        futures = [pool.submit(_analyse_rig, rig, where, recording, theory_dir, log, slots, on_calibrated)
-                   for rig, where in zip(rigs, wheres)]
+        futures = [pool.submit(_analyse_rig, rig, where, recording, theory_dir, log, slots, on_calibrated,
+                               report_jobs) for rig, where in zip(rigs, wheres)]
         return [f.result() for f in futures]
 
 

@@ -1,4 +1,4 @@
-"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID [--private-dir DIR] -- COMMAND...``.
+"""A member's process-group guard: ``python -m tunnel_sim.fleet.guard --parent PID [--private-dir DIR] [--nice N] -- COMMAND...``.
 
 The member (``tunnel-sim campaign``, its tunnel node, its DAQ, its analysis processes) runs in a session of its
 own, so that a signal to the fleet or its worker never reaches it half-way and so that it can be ended as one
@@ -8,7 +8,8 @@ clean up after it -- or when the guard is sent SIGTERM, SIGINT or SIGHUP, it kil
 included. DIR (the member's private Zenoh socket folder) is the guard's: it creates it (mode 0700; a DIR that
 exists already is refused, exit status 2) before COMMAND starts and removes it however it ends, so that a worker
 killed at any moment leaves no folder behind (before the guard started there is none yet). Its exit status is
-COMMAND's (or 128 + the signal that ended it).
+COMMAND's (or 128 + the signal that ended it). ``--nice N`` runs COMMAND N steps below the guard's priority
+(the model's flutter search beside a member: work that should take only the cores the member leaves idle).
 
 Kept to the standard library and quick to start: it is on every member's path.
 """
@@ -43,10 +44,17 @@ def _kill_group() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = "usage: python -m tunnel_sim.fleet.guard --parent PID [--private-dir DIR] -- COMMAND..."
-    private_dir = None
-    if len(argv) >= 4 and argv[2] == "--private-dir":
-        private_dir = argv[3]
+    usage = "usage: python -m tunnel_sim.fleet.guard --parent PID [--private-dir DIR] [--nice N] -- COMMAND..."
+    private_dir, nice = None, 0
+    while len(argv) >= 4 and argv[2] in ("--private-dir", "--nice"):
+        if argv[2] == "--private-dir":
+            private_dir = argv[3]
+        else:
+            try:
+                nice = int(argv[3])
+            except ValueError:
+                print(f"tunnel_sim.fleet.guard: --nice {argv[3]!r} is not an integer", file=sys.stderr)
+                return 2
         del argv[2:4]
     if len(argv) < 4 or argv[0] != "--parent" or argv[2] != "--":
         print(usage, file=sys.stderr)
@@ -66,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         _REMOVE.append(private_dir)
     try:
+        if nice > 0:
+            os.nice(nice)  # the guard's own priority too: it only waits
         child = subprocess.Popen(argv[3:])
     except OSError as exc:
         print(f"tunnel_sim.fleet.guard: cannot start {argv[3]!r}: {exc.strerror or exc}", file=sys.stderr)

@@ -177,7 +177,8 @@ def run_member(task: dict[str, Any]) -> dict[str, Any]:
             wanted = task.get("model_flutter")
             if wanted:  # beside the campaign, which seldom keeps two cores busy
                 flutter = ModelFlutterRun(task["config_toml"], wanted["model"], wanted["alphas_deg"], python=python,
-                                          work_dir=Path(task["fleet_dir"]) / ".model-flutter" / task["name"])
+                                          work_dir=Path(task["fleet_dir"]) / ".model-flutter" / task["name"],
+                                          nice=19)
             try:
                 code = None
                 while True:  # the campaign, and the model's flutter speeds beside it

@@ -66,11 +66,15 @@ class ModelFlutterRun:
         Folder for the configuration file, created and removed here (default: a new temporary folder). A
         fleet member gives one under the fleet's folder, so that the search is seen as one of the fleet's
         processes.
+    nice : int
+        Priority below this process's (``nice``) at which the search runs: beside a member, 19, so that it takes
+        only the CPU the member leaves idle.
     """
 
     def __init__(self, config_toml: str, model: str, alphas_deg: Sequence[float], timeout_s: float = 1800.0,
-                 python: str | None = None, work_dir: Path | None = None) -> None:
+                 python: str | None = None, work_dir: Path | None = None, nice: int = 0) -> None:
         self.work_dir = work_dir
+        self.nice = int(nice)
         self.config_toml = config_toml
         self.model = model
         self.alphas_deg = [float(a) for a in alphas_deg]
@@ -106,7 +110,10 @@ class ModelFlutterRun:
                               if a not in done]
 
     def _one(self, cfg: Path, alpha: float) -> dict[str, Any] | None:
-        cmd = [self.python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid()), "--",
+        cmd = [self.python, "-m", "tunnel_sim.fleet.guard", "--parent", str(os.getpid())]
+        if self.nice:
+            cmd += ["--nice", str(self.nice)]
+        cmd += ["--",
                self.python, "-m", "tunnel_sim.cli", "flutter", "--json", "--model", self.model,
                "--alpha", repr(alpha), "--config", str(cfg)]
         with self._lock:
