@@ -3,14 +3,21 @@
 Four equal members (ROM, one angle, the same plan, seeds 1-4) are flown
 
 1. one after another as plain ``tunnel-sim campaign`` processes (the baseline: what a shell loop does);
-2. as a fleet on a LocalCluster of one worker;
-3. as a fleet on a LocalCluster of two workers;
+2. two at a time as plain campaigns, by hand (no Dask: what this machine allows any scheduler);
+3. as a fleet on a LocalCluster of one worker;
+4. as a fleet on a LocalCluster of two workers;
 
 then ``analysis fleet`` reports on the last. Printed: the wall times, scaling from 1 to 2 workers as a fraction
-of ideal (``T1 / (2 T2)``; issue target >= 0.85), and the fleet's own overhead -- cluster start and close,
-scheduling, fleet.json, the model's flutter speed, the report -- as a fraction of the members' time (issue
-target <= 5 %), with the breakdown. The machine has two cores shared with whatever else runs: the load average
-is printed beside the numbers.
+of ideal (``T1 / (2 T2)``; issue target >= 0.85) beside the same ratio for the plain campaigns two at a time
+(``T_plain / (2 T_pairs)``), and the fleet's own overhead -- cluster start and close, scheduling, fleet.json,
+the model's flutter speed, the report -- as a fraction of the members' time (issue target <= 5 %; the members'
+time is that of the same campaigns flown alone, so that work the fleet moves into a member, the model's flutter
+speed beside the first, still counts as the fleet's), with the breakdown. The machine has two cores shared with
+whatever else runs: the load average is printed beside the numbers.
+
+The default members are the paper's dwells (30 s, six speeds, 40 to 50 m/s: each dwell long enough for the
+analysis to identify its modes, as in a real campaign); ``--dwell 12 --speeds 44:50:2`` gives the short members
+of the fleet tests, whose dwells are too short to be identified (about 4 s each, half of it process start-up).
 
 Where the CPU goes (:mod:`benchmarks.process_cpu`, every process's user + system time sampled from
 ``/proc``): per member flown alone, CPU seconds per process (tunnel node, recorder, analysis, campaign) and
@@ -18,11 +25,13 @@ the cores it keeps busy, ``u = CPU / wall``; per fleet, the members' CPU and the
 scheduler, the Dask workers, the members' guards). Two bounds on the scaling follow, measured in the same run,
 printed beside the issue's ratio (which is not redefined): two members at once on ``C`` cores cannot go faster
 than ``C / u`` times one (``scaling <= min(1, C / (2 u))``), and the 2-worker fleet cannot take less wall
-time than its CPU over ``C`` (``scaling <= T1 C / (2 CPU2)``). Other users' load lowers what is reached, not
-these bounds: the cores each process waited for (run-queue time, ``/proc/PID/task/*/schedstat``) are printed
-too.
+time than its CPU over ``C`` (``scaling <= T1 C / (2 CPU2)``). Both assume a member's parallelism is even over
+its run; it is not (start-up and the flight keep two processes busy, the report one), which the plain pairs
+measure. Other users' load lowers what is reached, not these bounds: the cores each process waited for
+(run-queue time, ``/proc/PID/task/*/schedstat``) are printed too.
 
-Run: ``python -m benchmarks.bench_fleet [--dwell 12] [--speeds 44:50:2] [--repeat 2] [--paper]`` from the repository root.
+Run: ``python -m benchmarks.bench_fleet [--dwell 30] [--speeds 40:50:2] [--repeat 2] [--paper]`` from the
+repository root.
 """
 
 from __future__ import annotations
@@ -52,8 +61,8 @@ def _speeds(text: str) -> tuple[float, ...]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dwell", type=float, default=12.0)
-    ap.add_argument("--speeds", default="44:50:2")
+    ap.add_argument("--dwell", type=float, default=30.0)
+    ap.add_argument("--speeds", default="40:50:2")
     ap.add_argument("--members", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=2, help="interleaved rounds; the fastest of each kind is kept")
     ap.add_argument("--paper", action="store_true",
@@ -74,6 +83,7 @@ def main() -> None:
         # interleaved rounds, the fastest of each kind kept: on a shared machine the other users' load comes and
         # goes, and the minimum is the run it disturbed least
         plain_walls: list[float] = []
+        pair_walls: list[float] = []
         alone: list[TreeCpu] = []  # the plain campaigns of the fastest round, each sampled
         runs: dict[int, tuple[float, object, TreeCpu]] = {}
         for r in range(args.repeat):
@@ -87,6 +97,15 @@ def main() -> None:
             plain_walls.append(time.perf_counter() - t0)
             if plain_walls[-1] == min(plain_walls):
                 alone = trees
+            t0 = time.perf_counter()
+            for first in range(0, len(seeds), 2):  # two at a time, as a shell script with `&` and `wait` would
+                pair = [subprocess.Popen([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out",
+                                          str(tmp_path / f"pair{r}-{s}"), "--seed", str(s)]
+                                         + spec.campaign_arguments(), stdout=subprocess.DEVNULL,
+                                         stderr=subprocess.DEVNULL) for s in seeds[first:first + 2]]
+                assert [p.wait() for p in pair] == [0] * len(pair)
+            pair_walls.append(time.perf_counter() - t0)
+            runs_round: dict[int, float] = {}
             for n in (1, 2):
                 out = tmp_path / f"fleet{n}-{r}"
                 cpu0 = time.process_time()
@@ -100,10 +119,12 @@ def main() -> None:
                                                  cpu_s=time.process_time() - cpu0 - sampler.own_cpu_s,
                                                  last_s=wall))
                 assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
+                runs_round[n] = wall
                 if n not in runs or wall < runs[n][0]:
                     runs[n] = (wall, res, tree)
-            print(f"  round {r + 1}: plain {plain_walls[-1]:.1f} s, load average {os.getloadavg()[0]:.2f}")
-        t_plain = min(plain_walls)
+            print(f"  round {r + 1}: plain {plain_walls[-1]:.1f} s, two at a time {pair_walls[-1]:.1f} s, fleets "
+                  f"{runs_round[1]:.1f} / {runs_round[2]:.1f} s, load average {os.getloadavg()[0]:.2f}")
+        t_plain, t_pairs = min(plain_walls), min(pair_walls)
         from analysis.fleet import write_fleet_report
 
         t0 = time.perf_counter()
@@ -113,6 +134,7 @@ def main() -> None:
     (t1, r1, _), (t2, _, _) = runs[1], runs[2]
     members_sum_1 = r1.timings_s["members_sum"]  # type: ignore[attr-defined]
     print(f"  plain campaigns one after another   {t_plain:7.1f} s")
+    print(f"  plain campaigns two at a time       {t_pairs:7.1f} s")
     for n, (wall, res, _) in runs.items():
         t = res.timings_s  # type: ignore[attr-defined]
         print(f"  fleet, {n} worker(s)                 {wall:7.1f} s  (cluster start {t['cluster_start']:.1f} s, "
@@ -124,7 +146,8 @@ def main() -> None:
           f"computes it beside its first member, at nice 19)")
     print(f"  model flutter speed (per config)    {doc1['model_flutter'][0]['flutter_speed_mps']:.3f} m/s")
     scaling = t1 / (2.0 * t2)
-    print(f"scaling 1 -> 2 workers: T1 / (2 T2) = {scaling:.2f} of ideal (target >= 0.85)")
+    print(f"scaling 1 -> 2 workers: T1 / (2 T2) = {scaling:.2f} of ideal (target >= 0.85); the same members as "
+          f"plain campaigns, two at a time by hand: T_plain / (2 T_pairs) = {t_plain / (2.0 * t_pairs):.2f}")
     overhead_1 = (t1 + t_report - members_sum_1) / members_sum_1
     strict_1 = (t1 + t_report - t_plain) / t_plain
     # the members' time as the same campaigns take alone, by hand: what the fleet costs beyond them, whoever
@@ -133,7 +156,8 @@ def main() -> None:
           f"{strict_1 * 100:.1f} % (target <= 5 %); against the members' own wall times in the fleet "
           f"(which include the model's flutter speed and the guards): {overhead_1 * 100:.1f} %")
     print(f"fleet, 1 worker / plain campaigns one after another = {t1 / t_plain:.2f}")
-    print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}")
+    print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}; / two at a time = "
+          f"{t2 / t_pairs:.2f}")
     _breakdown(alone, {n: tree for n, (_, _, tree) in runs.items()}, t1, len(seeds))
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
     if args.paper:
