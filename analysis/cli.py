@@ -37,6 +37,7 @@ stderr, and a dwell that touches lost data is not analysed but listed (``"skippe
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import sys
@@ -97,41 +98,26 @@ def _settings(args: argparse.Namespace):
 
 def _analyse(args: argparse.Namespace, identify: bool = False):
     from analysis.calibration.io import load_calibration
-    from analysis.report.pipeline import analyse_dwells
 
     cal = load_calibration(args.calibration)
     from analysis.inputs.daq_input import DamagedRecordingError
 
     recordings = _load(args.files, args.rig, stream=True)
-    results = []
-    swept = []
+    results: list[Any] = []
+    swept: list[Recording] = []
     skipped: list[dict[str, Any]] = []
     args.identified = []
-    for rec in recordings:
-        if rec.tunnel is None or rec.accelerometer_v is None:
-            continue
+    with contextlib.ExitStack() as stack:
+        identifier = None
+        if identify:
+            from analysis.prediction.recording import DwellIdentifier
 
-        def on_skipped(dwell: Any, spans: list[tuple[float, float]], reason: str = "data lost",
-                       source: str = rec.source) -> None:
-            skipped.append(_skipped_json(source, dwell, spans, reason))
-            where = (" at t = " + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in spans) + " s") if spans else ""
-            _warn(f"warning: {source}: dwell at {dwell.speed_set_mps:g} m/s, alpha {dwell.alpha_deg:g} deg "
-                  f"(t = {dwell.start_s:.2f} .. {dwell.end_s:.2f} s) not analysed: {reason}{where}")
-
-        try:
-            results += analyse_dwells(rec, cal, args.thickness_m, _settings(args), on_skipped=on_skipped)
-            swept.append(rec)
-            if identify:
-                from analysis.prediction.recording import identify_recording
-
-                args.identified += identify_recording(rec, cal, settle_s=args.settle_s, warn=_warn,
-                                                      jobs=getattr(args, "jobs", 1))[0]
-        except AnalysisInputError as exc:
-            if "no settled dwell" in str(exc):
-                continue  # e.g. a calibration-only run
-            if rec.damaged_s:
-                raise DamagedRecordingError(f"{rec.source}: {exc} (the recording is damaged)") from None
-            raise
+            # each recording's dwells identified (in --jobs processes) while this one analyses it and reads the next
+            identifier = stack.enter_context(DwellIdentifier(getattr(args, "jobs", 1)))
+        for rec in recordings:
+            _analyse_one(args, rec, cal, results, swept, skipped, identifier)
+        if identifier is not None:
+            args.identified = identifier.results()[0]
     if not results and any(s["lost_spans_s"] for s in skipped):
         raise DamagedRecordingError(f"every dwell of {', '.join(args.files)} touches lost data "
                                     f"({len(skipped)} skipped): recover the file (daq recover) or record again")
@@ -139,6 +125,40 @@ def _analyse(args: argparse.Namespace, identify: bool = False):
         raise AnalysisInputError(f"no settled wind-on dwell in {', '.join(args.files)}")
     args.skipped_dwells = skipped
     return cal, swept, results
+
+
+def _analyse_one(args: argparse.Namespace, rec: Any, cal: Any, results: list, swept: list,
+                 skipped: list[dict[str, Any]], identifier: Any) -> None:
+    """One recording of :func:`_analyse`: its dwells' envelopes into ``results``, their identification
+    submitted to ``identifier`` (when there is one)."""
+    from analysis.inputs.daq_input import DamagedRecordingError
+    from analysis.report.pipeline import analyse_dwells
+
+    if rec.tunnel is None or rec.accelerometer_v is None:
+        return
+
+    def on_skipped(dwell: Any, spans: list[tuple[float, float]], reason: str = "data lost",
+                   source: str = rec.source) -> None:
+        skipped.append(_skipped_json(source, dwell, spans, reason))
+        where = (" at t = " + ", ".join(f"{a:.2f} .. {b:.2f}" for a, b in spans) + " s") if spans else ""
+        _warn(f"warning: {source}: dwell at {dwell.speed_set_mps:g} m/s, alpha {dwell.alpha_deg:g} deg "
+              f"(t = {dwell.start_s:.2f} .. {dwell.end_s:.2f} s) not analysed: {reason}{where}")
+
+    submitted = False
+    try:
+        if identifier is not None:
+            identifier.submit(rec, cal, settle_s=args.settle_s, warn=_warn)
+            submitted = True
+        results += analyse_dwells(rec, cal, args.thickness_m, _settings(args), on_skipped=on_skipped)
+        swept.append(rec)
+    except AnalysisInputError as exc:
+        if submitted:
+            identifier.discard_last()  # as before: a recording the envelope analysis refuses is not identified
+        if "no settled dwell" in str(exc):
+            return  # e.g. a calibration-only run
+        if rec.damaged_s:
+            raise DamagedRecordingError(f"{rec.source}: {exc} (the recording is damaged)") from None
+        raise
 
 
 def _turbulence_intensity(recordings: Sequence[Recording]) -> float | None:

@@ -9,7 +9,7 @@ import pytest
 
 from analysis.calibration.factors import Calibration
 from analysis.inputs.recording import Signal
-from analysis.prediction.recording import identify_recording, prediction_document
+from analysis.prediction.recording import DwellIdentifier, identify_recording, prediction_document
 from support.synthetic import DwellSpec, synthetic_sweep
 
 CAL = Calibration(1.0, 0.0, 0.3, 1.0 / 40.0, 0.0, 0.0, 0.00239)
@@ -136,3 +136,28 @@ def test_dwells_identified_in_two_processes_are_the_ones_identified_in_one(sweep
     assert identify_recording(flat, CAL, warn=lines_one.append)[1] == identify_recording(
         flat, CAL, warn=lines_two.append, jobs=2)[1]
     assert lines_one == lines_two and len(lines_one) == 3
+
+
+def test_recordings_identified_while_the_next_is_read_are_identified_as_one_by_one(sweep):
+    """:class:`DwellIdentifier` (``analysis report`` over several recordings, ``--jobs 2``): each recording's
+    dwells go to the pool as soon as it is read; the results, in the order submitted, are those of
+    :func:`identify_recording` of each in turn, field for field, and so are the warnings; a recording the
+    caller discards is not among them."""
+    flat = dataclasses.replace(sweep, strain_v=Signal(sweep.strain_v.times_s, np.full(sweep.strain_v.values.size, 0.5),
+                                                      "V", "strain"))
+    one_by_one, skipped_one, lines_one = [], [], []
+    for rec in (sweep, flat, sweep):
+        found, skipped = identify_recording(rec, CAL, warn=lines_one.append)
+        one_by_one += found
+        skipped_one += skipped
+    for jobs in (1, 2):
+        lines: list[str] = []
+        with DwellIdentifier(jobs) as ident:
+            for rec in (sweep, flat, sweep):
+                ident.submit(rec, CAL, warn=lines.append)
+            ident.submit(sweep, CAL, warn=lines.append)
+            ident.discard_last()
+            found, skipped = ident.results()
+        assert len(found) == 6 and len(skipped) == 3
+        np.testing.assert_equal([dataclasses.asdict(d) for d in found], [dataclasses.asdict(d) for d in one_by_one])
+        assert skipped == skipped_one and lines == lines_one

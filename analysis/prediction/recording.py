@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from analysis.prediction.identify import DwellIdentification, identify_dwell
 from analysis.prediction.predict import AnglePrediction, predict_angle
 from analysis.processing.segmentation import Dwell, find_dwells
 
-__all__ = ["DEFAULT_AIR_DENSITY_KG_M3", "SkippedDwell", "dwell_channels", "identify_recording", "predict_from_recording",
+__all__ = ["DEFAULT_AIR_DENSITY_KG_M3", "SkippedDwell", "DwellIdentifier", "dwell_channels", "identify_recording", "predict_from_recording",
            "prediction_document", "predict_angles", "group_by_alpha"]
 
 DEFAULT_AIR_DENSITY_KG_M3 = 1.225
@@ -76,13 +76,23 @@ def identify_recording(recording: Recording, calibration: Calibration, settle_s:
     identifications, in the same order (each dwell's is a pure function of its samples), in less wall time
     where cores are free -- a campaign split over a cluster analyses every angle's recording at the end.
     """
+    prepared, calls = _prepare(recording, calibration, settle_s, min_duration_s)
+    return _collect(prepared, iter(_identify_all(calls, options, jobs)), warn)
+
+
+_Prepared = list[tuple[Dwell, "tuple[np.ndarray, float] | str"]]
+
+
+def _prepare(recording: Recording, calibration: Calibration, settle_s: float, min_duration_s: float
+             ) -> tuple[_Prepared, list[tuple[Any, ...]]]:
+    """The run's dwells, each with its calibrated channels or the reason it has none, and the identification
+    calls of those that have them (in the dwells' order)."""
     if recording.tunnel is None:
         raise AnalysisInputError("the recording has no tunnel-state channel: cannot find the dwells")
     dwells = find_dwells(recording.tunnel, recording.events, settle_s, min_duration_s=min_duration_s)
     rho = recording.described("flow.air_density_kg_m3")
     rho = float(rho) if isinstance(rho, (int, float)) and math.isfinite(rho) and rho > 0 else DEFAULT_AIR_DENSITY_KG_M3
-    # (dwell, its channels or the reason it has none), in the dwells' order
-    prepared: list[tuple[Dwell, tuple[np.ndarray, float] | str]] = []
+    prepared: _Prepared = []
     for d in dwells:
         if d.speed_set_mps <= 0.0:
             continue
@@ -94,7 +104,12 @@ def identify_recording(recording: Recording, calibration: Calibration, settle_s:
         except AnalysisInputError as exc:
             prepared.append((d, f"!{exc}"))
     calls = [(y_fs[0], y_fs[1], d.speed_set_mps, d.alpha_deg, rho) for d, y_fs in prepared if not isinstance(y_fs, str)]
-    outcomes = iter(_identify_all(calls, options, jobs))
+    return prepared, calls
+
+
+def _collect(prepared: _Prepared, outcomes: Iterator[DwellIdentification | str],
+             warn: Callable[[str], None] | None) -> tuple[list[DwellIdentification], list[SkippedDwell]]:
+    """The identified dwells and the skipped ones, from :func:`_prepare`'s list and the calls' outcomes."""
     out, skipped = [], []
     for d, y_fs in prepared:
         if y_fs == "data lost":
@@ -108,6 +123,80 @@ def identify_recording(recording: Recording, calibration: Calibration, settle_s:
         if warn is not None:
             warn(f"dwell at {d.speed_set_mps:g} m/s, alpha {d.alpha_deg:g} deg not identified: {outcome}")
     return out, skipped
+
+
+class DwellIdentifier:
+    """:func:`identify_recording` of several recordings, each submitted as soon as it is read: with ``jobs`` > 1
+    its dwells are identified in a pool of that many processes while the caller goes on (reads and analyses
+    the next recording), and :meth:`results` has them all in the order submitted -- the same identifications,
+    field for field, as :func:`identify_recording` of each in turn.
+
+    A context manager: leaving it closes the pool (what was not collected is cancelled).
+
+    Parameters
+    ----------
+    jobs : int
+        Identification processes (1: each recording identified in :meth:`submit`, in this process).
+    **options
+        :func:`analysis.prediction.identify.identify_dwell`'s options.
+    """
+
+    def __init__(self, jobs: int = 1, **options: Any) -> None:
+        self.jobs = max(1, int(jobs))
+        self.options = options
+        self._pool: Any = None
+        # per recording: its dwells, its calls' outcomes (jobs 1) or futures (a pool), and its warn
+        self._pending: list[tuple[_Prepared, list[Any], bool, Callable[[str], None] | None]] = []
+
+    def __enter__(self) -> "DwellIdentifier":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def submit(self, recording: Recording, calibration: Calibration, settle_s: float = 5.0,
+               min_duration_s: float = 4.0, warn: Callable[[str], None] | None = None) -> None:
+        """Queue the recording's dwells (:func:`identify_recording`'s arguments; ``warn`` is called from
+        :meth:`results`)."""
+        import functools
+
+        prepared, calls = _prepare(recording, calibration, settle_s, min_duration_s)
+        if self.jobs == 1 or len(calls) < 2:
+            self._pending.append((prepared, [_identify_one(c, self.options) for c in calls], False, warn))
+        else:
+            if self._pool is None:
+                import multiprocessing
+                from concurrent.futures import ProcessPoolExecutor
+
+                self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context("fork"),
+                                                 initializer=_one_blas_thread)
+            one = functools.partial(_identify_one, options=self.options)
+            self._pending.append((prepared, [self._pool.submit(one, c) for c in calls], True, warn))
+
+    def discard_last(self) -> None:
+        """Drop the recording submitted last (the caller found it has nothing to analyse)."""
+        if self._pending:
+            _, futures, pooled, _ = self._pending.pop()
+            for f in futures if pooled else ():
+                f.cancel()
+
+    def results(self) -> tuple[list[DwellIdentification], list[SkippedDwell]]:
+        """Every submitted recording's identified and skipped dwells, in the order submitted."""
+        found: list[DwellIdentification] = []
+        skipped: list[SkippedDwell] = []
+        for prepared, outcomes, pooled, warn in self._pending:
+            a, b = _collect(prepared, iter([f.result() for f in outcomes] if pooled else outcomes), warn)
+            found += a
+            skipped += b
+        self._pending = []
+        return found, skipped
+
+    def close(self) -> None:
+        """End the pool (pending identifications are cancelled)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._pending = []
 
 
 def _identify_one(call: tuple[Any, ...], options: dict[str, Any]) -> DwellIdentification | str:
