@@ -21,7 +21,7 @@ Commands (JSON keys fixed; scripts read them)::
                         "identified": [{"speed_mps", "modes": [{"frequency_hz", "damping_ratio",
                                         "damping_ratio_sd", "frequency_hz_sd"}]}]}], "skipped_dwells": [...]}
         (exit 2 when no method could predict anything, not even a lower bound)
-    analysis report FILE... --calibration CAL.json [--theory DIR] --out DIR [--flutter-json ONSET.json]
+    analysis report FILE... --calibration CAL.json [--theory DIR | --theory-on-stdin] --out DIR [--flutter-json ONSET.json]
         (--flutter-json: also the onset document of ``analysis flutter --json``, from the same dwell
         analysis, written before the figures)
     analysis fleet DIR [--out DIR2]
@@ -287,6 +287,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if onset_path is not None:  # before the figures: the onset stands even if a figure fails
         _write_atomically(onset_path, strict_json.dumps(_onset_document(angles), indent=1))
         print(f"flutter onset written to {onset_path}")
+    if getattr(args, "theory_on_stdin", False):
+        line = sys.stdin.readline().strip()
+        theory = load_theory(line) if line else None
     path = write_report(args.out, results, angles, swept, cal, theory, highpass_hz=args.highpass_hz,
                         skipped_dwells=args.skipped_dwells)
     for sk in args.skipped_dwells:
@@ -450,7 +453,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="the paper's figures and a Markdown report")
     p.add_argument("files", nargs="+", metavar="FILE")
     _common(p)
-    p.add_argument("--theory", metavar="DIR", default=None, help="theory data set (tunnel-sim theory --out DIR)")
+    theory = p.add_mutually_exclusive_group()
+    theory.add_argument("--theory", metavar="DIR", default=None, help="theory data set (tunnel-sim theory --out DIR)")
+    theory.add_argument("--theory-on-stdin", action="store_true", dest="theory_on_stdin",
+                        help="read the theory data set's folder as one line on standard input once the dwells are "
+                             "analysed (an empty line or the end of input: no theory); for a caller that computes "
+                             "the theory while the report runs (tunnel-sim campaign --workers)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--flutter-json", default=None, dest="flutter_json", metavar="ONSET.json",
                    help="also write the onset document of 'analysis flutter --json' (the same dwell analysis, "

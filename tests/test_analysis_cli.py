@@ -117,3 +117,36 @@ def test_bad_input_gives_a_specific_error_and_status_2(files, tmp_path, capsys):
     # a sweep has no fixtures: calibrate says which event is missing
     assert main(["calibrate", str(sweep), "--out", str(tmp_path / "c.json")]) == 2
     assert "no piston calibration event" in capsys.readouterr().err
+
+
+def test_the_theory_read_on_stdin_once_the_dwells_are_analysed_gives_the_same_report(files, tmp_path, capsys,
+                                                                                       monkeypatch):
+    """``--theory-on-stdin`` (the split campaign's merge, which starts the report before the theory is written):
+    the folder named on standard input gives the report ``--theory DIR`` gives, file for file; an empty line
+    gives the report without the theory; the two options together are refused."""
+    import io
+
+    d, sweep, cal_mcap = files
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", str(cal_mcap), "--out", str(cal)]) == 0
+    theory = tmp_path / "theory"
+    theory.mkdir()
+    (theory / "flutter.json").write_text(json.dumps(
+        {"flutter": [{"alpha_deg": 0, "flutter_speed_mps": 42.8, "flutter_frequency_hz": 23.1, "inplane_bc": "zero"}]}))
+    common = ["report", str(sweep), "--calibration", str(cal)]
+    assert main(common + ["--theory", str(theory), "--out", str(tmp_path / "given")]) == 0
+    assert main(common + ["--out", str(tmp_path / "none")]) == 0
+    monkeypatch.setattr("sys.stdin", io.StringIO(f"{theory}\n"))
+    assert main(common + ["--theory-on-stdin", "--out", str(tmp_path / "stdin")]) == 0
+    monkeypatch.setattr("sys.stdin", io.StringIO("\n"))
+    assert main(common + ["--theory-on-stdin", "--out", str(tmp_path / "stdin-none")]) == 0
+    capsys.readouterr()
+    for a, b in (("given", "stdin"), ("none", "stdin-none")):
+        names = sorted(p.name for p in (tmp_path / a).iterdir() if p.suffix in (".json", ".md"))
+        assert names == sorted(p.name for p in (tmp_path / b).iterdir() if p.suffix in (".json", ".md"))
+        for name in names:
+            assert (tmp_path / a / name).read_bytes() == (tmp_path / b / name).read_bytes(), (a, name)
+    assert (tmp_path / "given" / "report.md").read_text() != (tmp_path / "none" / "report.md").read_text()
+    with pytest.raises(SystemExit) as exc:
+        main(common + ["--theory", str(theory), "--theory-on-stdin", "--out", str(tmp_path / "both")])
+    assert exc.value.code == 2 and "not allowed with" in capsys.readouterr().err

@@ -490,6 +490,19 @@ def test_a_campaign_on_two_workers_flies_its_angles_as_members_and_merges_them(t
     assert [m.name for m in members] == ["seed1_alpha0", "seed1_alpha2"]
     assert all((m / "recording.mcap").exists() and not (m / "report").exists() for m in members)
     assert (out / "report" / "report.md").exists() and (out / "calibration.json").exists()
+    # the report, started before the theory was written and given it on its standard input, is the report of
+    # the same recordings with --theory, file for file
+    again_report = tmp_path / "report-after"
+    subprocess.run([sys.executable, "-m", "analysis.cli", "report", str(out / "recording_alpha0.mcap"),
+                    str(out / "recording_alpha2.mcap"), "--calibration", str(out / "calibration.json"),
+                    "--theory", str(out / "theory"), "--out", str(again_report)], capture_output=True, check=True,
+                   timeout=600)
+    written = sorted(p.name for p in (out / "report").iterdir() if p.suffix in (".json", ".md"))
+    lco = json.loads((out / "report" / "lco_comparison.json").read_text())["dwells"]
+    assert any(d.get("theory_amplitude_at_accelerometer_over_h") is not None for d in lco)  # the theory is in
+    assert written == sorted(p.name for p in again_report.iterdir() if p.suffix in (".json", ".md"))
+    for name in written:
+        assert (out / "report" / name).read_bytes() == (again_report / name).read_bytes(), name
     # the 2 deg member is the plain campaign at 2 deg with the same seed
     plain = tmp_path / "plain2"
     subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(plain), "--model", "rom",

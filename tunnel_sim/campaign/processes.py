@@ -108,14 +108,43 @@ class _Progress:
             pass
 
 
-def run_checked(cmd: list[str], log: Path, what: str, timeout_s: float = 1800.0) -> subprocess.CompletedProcess:
+def run_checked(cmd: list[str], log: Path, what: str, timeout_s: float = 1800.0,
+                stdin_line: Callable[[], str] | None = None,
+                started: Callable[[subprocess.Popen], None] | None = None) -> int:
+    """Run an analysis (or replay) process to its end, its standard error in ``log``; its exit status.
+
+    ``stdin_line()``, when given, is called once the process has started (it may block until the line is
+    ready) and its result written to the process's standard input as one line (``analysis report
+    --theory-on-stdin``). ``started(proc)`` is called with the process (so that the caller can kill it).
+
+    Raises
+    ------
+    CampaignError
+        A non-zero exit status: the last lines of the log.
+    """
     with log.open("w", encoding="utf-8") as fh:
-        proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=fh, text=True, timeout=timeout_s)
-    if proc.returncode != 0:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh, text=True,
+                                stdin=subprocess.PIPE if stdin_line is not None else subprocess.DEVNULL)
+        try:
+            if started is not None:
+                started(proc)
+            if stdin_line is not None and proc.stdin is not None:
+                line = stdin_line()
+                try:
+                    proc.stdin.write(line.replace("\n", " ") + "\n")
+                    proc.stdin.close()
+                except (BrokenPipeError, OSError):  # it ended before it needed the line: its status says why
+                    pass
+            code = proc.wait(timeout=timeout_s)
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+    if code != 0:
         last = [line.strip() for line in _tail(log, 5).splitlines() if line.strip()]
         reason = f": {last[-1]}" if last and last[-1] != "(no log)" else ""
-        raise CampaignError(f"{what} failed (exit {proc.returncode}){reason}\n{log}:\n{_tail(log)}")
-    return proc
+        raise CampaignError(f"{what} failed (exit {code}){reason}\n{log}:\n{_tail(log)}")
+    return code
 
 
 class Processes:

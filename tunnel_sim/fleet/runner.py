@@ -242,7 +242,8 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
               log: Callable[[str], None] | None = None,
               progress: Callable[[dict[str, int], float], None] | None = None,
               side_tasks: dict[str, tuple[Callable[..., Any], tuple[Any, ...]]] | None = None,
-              status: ProgressLine | None = None) -> FleetResult:
+              status: ProgressLine | None = None,
+              on_members_done: Callable[[dict[str, Any]], None] | None = None) -> FleetResult:
     """Carry out the fleet (see the module docstring).
 
     Parameters
@@ -264,6 +265,10 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     status : ProgressLine, optional
         Where the status line (members done / running / failed, time left) goes; messages too when ``log`` is
         None.
+    on_members_done : callable, optional
+        ``on_members_done(doc)`` once every member has finished (the fleet document, its members' outcomes in),
+        while the side tasks may still run: the split campaign starts its analysis then. An exception of it is
+        logged, not raised.
 
     Raises
     ------
@@ -325,7 +330,7 @@ def run_fleet(spec: FleetSpec, base: SimConfig, opts: FleetOptions,
     try:
         heartbeat = Heartbeat(cluster.client, f"{event}-heartbeat")  # members end themselves once it stops
         _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress, result,
-                side_tasks or {}, token, status)
+                side_tasks or {}, token, status, on_members_done)
     finally:
         if status is not None:
             status.close()
@@ -356,7 +361,7 @@ def _merge_model_flutter(doc: dict[str, Any], records: list[dict[str, Any]]) -> 
 
 
 def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluster, event, log, progress,
-            result, side_tasks, token, status) -> None:
+            result, side_tasks, token, status, on_members_done=None) -> None:
     client = cluster.client
     t0 = time.perf_counter()
     standalone = assign_model_flutter(spec, opts, members, to_run, tasks, doc)
@@ -402,6 +407,12 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
                 _merge_model_flutter(doc, [])
                 doc["updated"] = _now()
                 write_json_atomic(fleet_path, doc)
+            if on_members_done is not None and not futures:
+                hook, on_members_done = on_members_done, None
+                try:
+                    hook(doc)
+                except Exception as exc:  # noqa: BLE001 - the caller's business; the fleet goes on
+                    log(f"fleet: after the members: {describe_error(exc)}")
             counts = _counts(doc)
             left = counts["running"] + counts["queued"]
             running = [now - started_at[n] for n in futures.values() if entries[n]["status"] == "running"]

@@ -4,7 +4,11 @@ fleet members, merged back into the usual campaign folder.
 Each angle is a member (:class:`~tunnel_sim.fleet.spec.FleetSpec` with ``split_angles``): a whole campaign at
 that one angle -- its own calibrations, then the speed sweep -- in ``OUT/angles/members/seed<N>_alpha<A>/``,
 with the campaign's seed. The theory runs on the same cluster, one task per angle (flutter for both in-plane
-conditions and the LCO map at that angle), merged into one data set. Then, in ``OUT`` as for one campaign:
+conditions and the LCO map at that angle), merged into one data set. As soon as the last angle is flown,
+while the theory's last tasks may still run, the analysis starts (:class:`_MergeAnalysis`): the report
+identifies the dwells meanwhile and is given the theory's folder on its standard input once it is written
+(``analysis report --theory-on-stdin``; summary.json's ``analysis`` seconds count from then, so they overlap
+``run``). In ``OUT`` as for one campaign:
 ``theory/``, ``calibration.json`` (from the first angle's calibrations), ``report/`` (``analysis report`` over
 every angle's recording, which also writes the onset per angle, ``flutter.json``; its dwells identified in as
 many processes as the local workers, at most this machine's cores: ``--jobs``), ``summary.json`` (the
@@ -21,7 +25,10 @@ from __future__ import annotations
 
 import functools
 import os
+import queue
 import shutil
+import subprocess
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -80,26 +87,126 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
             side[f"theory-alpha{a:g}"] = (compute_theory, (base, (a,), plan.speeds_mps, opts.theory_flutter_model,
                                                           theory_lco_model(opts)))
     result = CampaignResult(out, out / "recording.mcap", completed=False)
+    # the dwells of every angle identified on this machine's cores at once (the members are over by then)
+    jobs = (workers or os.cpu_count() or 1) if scheduler is None else (os.cpu_count() or 1)
+    merge: _MergeAnalysis | None = None
+
+    def start_analysis(doc: dict[str, Any]) -> None:  # every angle flown; the theory tasks may still run
+        nonlocal merge
+        if all(m["status"] == "complete" for m in doc["members"]):
+            merge = _MergeAnalysis(out, _link_recordings(out, doc["members"]), max(1, min(jobs, os.cpu_count() or 1)),
+                                   log)
+
     t0 = time.perf_counter()
     try:
-        fleet = run_fleet(spec, base, FleetOptions(out_dir=out / "angles", workers=workers, scheduler=scheduler,
-                                                   member_timeout_s=opts.node_timeout_s, model_flutter=False),
-                          log=log, side_tasks=side)
-    except FleetError as exc:
-        raise CampaignError(str(exc)) from None
-    result.timings_s["run"] = time.perf_counter() - t0
-    failed = [m for m in fleet.members if m["status"] != "complete"]
-    if failed:
-        raise CampaignError("; ".join(f"angle {m['alpha_deg']:g} deg: {m['reason']}" for m in failed))
+        try:
+            fleet = run_fleet(spec, base, FleetOptions(out_dir=out / "angles", workers=workers, scheduler=scheduler,
+                                                       member_timeout_s=opts.node_timeout_s, model_flutter=False),
+                              log=log, side_tasks=side, on_members_done=start_analysis)
+        except FleetError as exc:
+            raise CampaignError(str(exc)) from None
+        result.timings_s["run"] = time.perf_counter() - t0
+        failed = [m for m in fleet.members if m["status"] != "complete"]
+        if failed:
+            raise CampaignError("; ".join(f"angle {m['alpha_deg']:g} deg: {m['reason']}" for m in failed))
+        if merge is None:  # (the hook is not called when there was nothing to run)
+            merge = _MergeAnalysis(out, _link_recordings(out, fleet.members), max(1, min(jobs, os.cpu_count() or 1)),
+                                   log)
+        result.recording = merge.recordings[0]
+        _merge_outputs(opts, result, merge, fleet, log)
+    finally:
+        if merge is not None:
+            merge.kill()  # (a no-op once it has finished)
+    result.completed = True
+    return result
+
+
+def _link_recordings(out: Path, members: list[dict[str, Any]]) -> list[Path]:
+    """Each angle's recording linked as ``OUT/recording_alpha<A>.mcap``, in the members' order."""
     recordings = []
-    for m in fleet.members:
+    for m in members:
         link = out / f"recording_alpha{m['alpha_deg']:g}.mcap"
         _link(out / "angles" / m["directory"] / "recording.mcap", link)
         recordings.append(link)
-    result.recording = recordings[0]
-    _merge_outputs(opts, result, recordings, fleet, log, workers=workers, scheduler=scheduler)
-    result.completed = True
-    return result
+    return recordings
+
+
+class _MergeAnalysis:
+    """The merged campaign's ``analysis calibrate`` (from the first angle's recording) and ``analysis report``
+    over every angle's recording, started on a thread of their own as soon as every angle is flown: the report
+    identifies the dwells while the theory tasks finish on the cluster, and reads the theory's folder on its
+    standard input when it needs it (``--theory-on-stdin``; :meth:`give_theory`)."""
+
+    def __init__(self, out: Path, recordings: list[Path], jobs: int, log: Callable[[str], None]) -> None:
+        self.out, self.recordings, self.jobs, self.log = out, recordings, jobs, log
+        self.calibration = out / "calibration.json"
+        self.onset = out / "flutter.json"
+        self.report_log = out / "analysis-report.log"
+        self._theory: queue.Queue[Path | None] = queue.Queue(maxsize=1)
+        self._calibrated = threading.Event()
+        self._procs: list[subprocess.Popen] = []
+        self._killed = False
+        self.calibrate_outcome: StepOutcome | None = None
+        self.report_outcome: StepOutcome | None = None
+        self.t_start = time.perf_counter()
+        self.seconds = 0.0
+        self._thread = threading.Thread(target=self._run, name="split-campaign-analysis", daemon=True)
+        self._thread.start()
+
+    def _started(self, proc: subprocess.Popen) -> None:
+        self._procs.append(proc)
+        if self._killed:
+            proc.kill()
+
+    def _run(self) -> None:
+        analysis = python_module_command("analysis.cli")
+        cal_log = self.out / "analysis-calibrate.log"
+        try:
+            self.calibrate_outcome, _ = run_step("calibrate:default", lambda: run_checked(
+                analysis + ["calibrate", str(self.recordings[0]), "--out", str(self.calibration)], cal_log,
+                "analysis calibrate", started=self._started), self.log, log_path=cal_log)
+        finally:
+            self._calibrated.set()
+        missing = [] if self.calibrate_outcome.status == "ok" else ["calibrate:default"]
+        self.onset.unlink(missing_ok=True)
+        cmd = analysis + ["report", *map(str, self.recordings), "--calibration", str(self.calibration), "--out",
+                          str(self.out / "report"), "--flutter-json", str(self.onset), "--jobs", str(self.jobs),
+                          "--theory-on-stdin"]
+
+        def theory_line() -> str:
+            folder = self._theory.get()
+            return "" if folder is None else str(folder)
+
+        self.report_outcome, _ = run_step("report:default", lambda: run_checked(
+            cmd, self.report_log, "analysis report", stdin_line=theory_line, started=self._started), self.log,
+            log_path=self.report_log, missing=missing)
+        self.seconds = time.perf_counter() - self.t_start
+
+    def give_theory(self, folder: Path | None) -> None:
+        """The theory's folder for the report (None: the report is written without the theory)."""
+        self._theory.put(folder)
+
+    def wait_calibrated(self) -> StepOutcome:
+        self._calibrated.wait()
+        assert self.calibrate_outcome is not None
+        return self.calibrate_outcome
+
+    def wait_report(self) -> StepOutcome:
+        self._thread.join()
+        assert self.report_outcome is not None
+        return self.report_outcome
+
+    def kill(self) -> None:
+        """End its processes now (an interrupted or failed merge); a no-op once they have ended."""
+        self._killed = True
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.kill()
+        if self._theory.empty():
+            try:
+                self._theory.put_nowait(None)
+            except queue.Full:
+                pass
 
 
 def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | None,
@@ -122,13 +229,15 @@ def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | 
     return outcomes
 
 
-def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: list[Path], fleet: Any,
-                   log: Callable[[str], None], workers: int | None = None, scheduler: str | None = None) -> None:
-    """Theory, calibrate, report over every recording, summary.json: the steps of one campaign."""
+def _merge_outputs(opts: CampaignOptions, result: CampaignResult, merge: _MergeAnalysis, fleet: Any,
+                   log: Callable[[str], None]) -> None:
+    """Theory, calibrate, report over every recording, summary.json: the steps of one campaign (the calibration
+    and the report already under way, :class:`_MergeAnalysis`)."""
 
     from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
     out = result.out_dir
+    recordings = merge.recordings
     t0 = time.perf_counter()
     theory_data = None
     if opts.theory:
@@ -148,43 +257,31 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, recordings: li
         if theory_data is not None:
             result.theory = out / "theory" / "theory.json"
     result.timings_s["theory"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    analysis = python_module_command("analysis.cli")
-    cal = out / "calibration.json"
-    cal_log = out / "analysis-calibrate.log"
-    outcome, _ = run_step("calibrate:default", lambda: run_checked(
-        analysis + ["calibrate", str(recordings[0]), "--out", str(cal)], cal_log, "analysis calibrate"), log,
-        log_path=cal_log)
-    result.steps.append(outcome)
-    onset = out / "flutter.json"
-    onset.unlink(missing_ok=True)
-    report_log = out / "analysis-report.log"
-    # the dwells of every angle identified on this machine's cores at once (the members are over by now)
-    jobs = (workers or os.cpu_count() or 1) if scheduler is None else (os.cpu_count() or 1)
-    cmd = analysis + ["report", *map(str, recordings), "--calibration", str(cal), "--out", str(out / "report"),
-                      "--flutter-json", str(onset), "--jobs", str(max(1, min(jobs, os.cpu_count() or 1)))]
-    if result.theory is not None:
-        cmd += ["--theory", str(out / "theory")]
-    missing = [] if outcome.status == "ok" else ["calibrate:default"]
+    merge.give_theory(out / "theory" if result.theory is not None else None)
+    cal = merge.calibration
     # the optional Rerun files, one per angle, one at a time beside the report (as the campaign does)
     with ThreadPoolExecutor(max_workers=1) as pool:
+        outcome = merge.wait_calibrated()
+        result.steps.append(outcome)
+        missing = [] if outcome.status == "ok" else ["calibrate:default"]
         replays = pool.submit(_replays, opts, recordings, cal if not missing else None, log) if opts.replay else None
-        report, _ = run_step("report:default", lambda: run_checked(cmd, report_log, "analysis report"), log,
-                              log_path=report_log, missing=missing)
+        report = merge.wait_report()
         t_replay = time.perf_counter()
         replay_outcomes = replays.result() if replays is not None else []
         if replays is not None:
             result.timings_s["replay"] = time.perf_counter() - t_replay
     flutter_json = None
     try:
-        flutter_json = strict_json.load_file(onset, "flutter onset document")
-        result.steps.append(StepOutcome("flutter:default", "ok", report.seconds, "", str(report_log)))
+        flutter_json = strict_json.load_file(merge.onset, "flutter onset document")
+        result.steps.append(StepOutcome("flutter:default", "ok", report.seconds, "", str(merge.report_log)))
     except (OSError, ValueError):
         result.steps.append(StepOutcome("flutter:default", "failed" if report.status != "skipped" else "skipped",
-                                        report.seconds, report.message or "no onset document", str(report_log)))
+                                        report.seconds, report.message or "no onset document",
+                                        str(merge.report_log)))
     result.steps.append(report)
     result.steps.extend(replay_outcomes)
-    result.timings_s["analysis"] = time.perf_counter() - t0 - result.timings_s.get("replay", 0.0)
+    # from the last angle flown (beside the theory's last tasks) to the report
+    result.timings_s["analysis"] = merge.seconds
     rrds = [out / f"campaign_alpha{a:g}.rrd" for a in opts.plan.alphas_deg]
     if replay_outcomes and replay_outcomes[0].status == "ok":
         result.rrd = rrds[0]
