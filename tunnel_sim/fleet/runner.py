@@ -379,14 +379,17 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
             flutter_futures[f] = (sha, alpha)
 
     submit_flutter(standalone)
-    # below the members: they fill the workers first, the side tasks the slots the last round leaves idle
-    side = {client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False, priority=-1): name
-            for name, (fn, args) in side_tasks.items()}
+    # after the members: they fill the workers first, the side tasks the slots the last round leaves idle. A
+    # lower priority alone does not hold them back: a scheduler assigns tasks without dependencies to workers
+    # as they are submitted and may steal queued ones, and a member was seen to start behind two side tasks
+    # (16 s late). So they are submitted once every member has started.
+    side: dict[Any, str] = {}
+    pending_side = dict(side_tasks)
     walls: list[float] = []
     started_at: dict[str, float] = {}  # when each running member was first seen started (this clock), s
     last_line, last_print = "", 0.0
     try:
-        while futures or flutter_futures or side:
+        while futures or flutter_futures or side or pending_side:
             for f in [f for f in side if f.done()]:
                 name = side.pop(f)
                 try:
@@ -414,6 +417,10 @@ def _follow(spec, opts, members, to_run, tasks, entries, doc, fleet_path, cluste
                 except Exception as exc:  # noqa: BLE001 - the caller's business; the fleet goes on
                     log(f"fleet: after the members: {describe_error(exc)}")
             counts = _counts(doc)
+            if pending_side and counts["queued"] == 0:
+                side.update({client.submit(fn, *args, key=f"fleet-side-{name}-{token}", pure=False, priority=-1):
+                             name for name, (fn, args) in pending_side.items()})
+                pending_side = {}
             left = counts["running"] + counts["queued"]
             running = [now - started_at[n] for n in futures.values() if entries[n]["status"] == "running"]
             eta = time_left_s(sum(walls) / len(walls) if walls else None, running, counts["queued"], cluster.slots())
