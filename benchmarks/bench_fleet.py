@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -66,7 +65,8 @@ def main() -> None:
     ap.add_argument("--members", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=2, help="interleaved rounds; the fastest of each kind is kept")
     ap.add_argument("--paper", action="store_true",
-                    help="also time `tunnel-sim campaign --paper --no-replay` alone and with --workers 2 (minutes)")
+                    help="also time `tunnel-sim campaign --paper --no-replay` alone and with --workers 2 and 1 "
+                         "(about six minutes)")
     args = ap.parse_args()
     base = load_config(None)
     plan = CampaignPlan(alphas_deg=(0.0,), speeds_mps=_speeds(args.speeds), dwell_s=args.dwell)
@@ -81,49 +81,24 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out", str(tmp_path / "warm"),
                         "--seed", "99"] + spec.campaign_arguments(), capture_output=True, check=True)
         # interleaved rounds, the fastest of each kind kept: on a shared machine the other users' load comes and
-        # goes, and the minimum is the run it disturbed least
+        # goes, and the minimum is the run it disturbed least. The wall times are those of rounds without the
+        # CPU sampler (it reads /proc ten times a second, which takes from the members' cores); one more round,
+        # sampled, gives where the CPU goes.
         plain_walls: list[float] = []
         pair_walls: list[float] = []
-        alone: list[TreeCpu] = []  # the plain campaigns of the fastest round, each sampled
-        runs: dict[int, tuple[float, object, TreeCpu]] = {}
+        runs: dict[int, tuple[float, object]] = {}
         for r in range(args.repeat):
-            t0 = time.perf_counter()
-            trees = []
-            for s in seeds:
-                trees.append(run_sampled([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out",
-                                          str(tmp_path / f"plain{r}-{s}"), "--seed", str(s)]
-                                         + spec.campaign_arguments(), interval_s=0.1))
-                assert trees[-1].exit_code == 0, trees[-1].exit_code
-            plain_walls.append(time.perf_counter() - t0)
-            if plain_walls[-1] == min(plain_walls):
-                alone = trees
-            t0 = time.perf_counter()
-            for first in range(0, len(seeds), 2):  # two at a time, as a shell script with `&` and `wait` would
-                pair = [subprocess.Popen([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--out",
-                                          str(tmp_path / f"pair{r}-{s}"), "--seed", str(s)]
-                                         + spec.campaign_arguments(), stdout=subprocess.DEVNULL,
-                                         stderr=subprocess.DEVNULL) for s in seeds[first:first + 2]]
-                assert [p.wait() for p in pair] == [0] * len(pair)
-            pair_walls.append(time.perf_counter() - t0)
-            runs_round: dict[int, float] = {}
-            for n in (1, 2):
-                out = tmp_path / f"fleet{n}-{r}"
-                cpu0 = time.process_time()
-                sampler = TreeSampler(os.getpid(), interval_s=0.1, include_root=False)
-                t0 = time.perf_counter()
-                res = run_fleet(spec, base, FleetOptions(out_dir=out, workers=n), log=lambda m: None)
-                wall = time.perf_counter() - t0
-                tree = sampler.stop()
-                # this process: the fleet's client and its LocalCluster's scheduler, less the sampler itself
-                tree.processes.append(ProcessCpu(os.getpid(), "fleet client", ["bench_fleet"],
-                                                 cpu_s=time.process_time() - cpu0 - sampler.own_cpu_s,
-                                                 last_s=wall))
-                assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
-                runs_round[n] = wall
+            plain, pairs, fleets, _, _ = _round(spec, base, seeds, tmp_path / f"round{r}", sampled=False)
+            plain_walls.append(plain)
+            pair_walls.append(pairs)
+            for n, (wall, res, _) in fleets.items():
                 if n not in runs or wall < runs[n][0]:
-                    runs[n] = (wall, res, tree)
-            print(f"  round {r + 1}: plain {plain_walls[-1]:.1f} s, two at a time {pair_walls[-1]:.1f} s, fleets "
-                  f"{runs_round[1]:.1f} / {runs_round[2]:.1f} s, load average {os.getloadavg()[0]:.2f}")
+                    runs[n] = (wall, res)
+            print(f"  round {r + 1}: plain {plain:.1f} s, two at a time {pairs:.1f} s, fleets "
+                  f"{fleets[1][0]:.1f} / {fleets[2][0]:.1f} s, load average {os.getloadavg()[0]:.2f}")
+        _, _, sampled, alone, sampler_cpu_s = _round(spec, base, seeds, tmp_path / "sampled", sampled=True)
+        print(f"  sampled round (for the CPU): plain {sum(t.wall_s for t in alone):.1f} s, fleets "
+              f"{sampled[1][0]:.1f} / {sampled[2][0]:.1f} s (the sampler itself {sampler_cpu_s:.1f} s of CPU)")
         t_plain, t_pairs = min(plain_walls), min(pair_walls)
         from analysis.fleet import write_fleet_report
 
@@ -131,11 +106,11 @@ def main() -> None:
         write_fleet_report(runs[2][1].out_dir, runs[2][1].out_dir / "report")
         t_report = time.perf_counter() - t0
         doc1 = json.loads((runs[1][1].out_dir / "fleet.json").read_text())
-    (t1, r1, _), (t2, _, _) = runs[1], runs[2]
+    (t1, r1), (t2, _) = runs[1], runs[2]
     members_sum_1 = r1.timings_s["members_sum"]  # type: ignore[attr-defined]
     print(f"  plain campaigns one after another   {t_plain:7.1f} s")
     print(f"  plain campaigns two at a time       {t_pairs:7.1f} s")
-    for n, (wall, res, _) in runs.items():
+    for n, (wall, res) in runs.items():
         t = res.timings_s  # type: ignore[attr-defined]
         print(f"  fleet, {n} worker(s)                 {wall:7.1f} s  (cluster start {t['cluster_start']:.1f} s, "
               f"members {t['members']:.1f} s wall / {t['members_sum']:.1f} s summed, close {t['cluster_close']:.1f} s)")
@@ -158,10 +133,52 @@ def main() -> None:
     print(f"fleet, 1 worker / plain campaigns one after another = {t1 / t_plain:.2f}")
     print(f"fleet, 2 workers / plain campaigns one after another = {t2 / t_plain:.2f}; / two at a time = "
           f"{t2 / t_pairs:.2f}")
-    _breakdown(alone, {n: tree for n, (_, _, tree) in runs.items()}, t1, len(seeds))
+    _breakdown(alone, {n: tree for n, (_, _, tree) in sampled.items()}, t1, len(seeds))
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
     if args.paper:
         _paper()
+
+
+def _round(spec: FleetSpec, base, seeds: tuple[int, ...], where: Path, sampled: bool):
+    """One round: the plain campaigns one after another and two at a time, then the fleets of one and two
+    workers. Returns ``(plain wall, pairs wall, {workers: (wall, FleetResult, TreeCpu or None)}, the plain
+    campaigns' trees, the sampler's own CPU s)``; with ``sampled`` every process's CPU is read (``/proc``)."""
+    campaign = [sys.executable, "-m", "tunnel_sim.cli", "campaign"]
+    t0 = time.perf_counter()
+    trees: list[TreeCpu] = []
+    for s in seeds:
+        cmd = campaign + ["--out", str(where / f"plain-{s}"), "--seed", str(s)] + spec.campaign_arguments()
+        if sampled:
+            trees.append(run_sampled(cmd, interval_s=0.1))
+            assert trees[-1].exit_code == 0, trees[-1].exit_code
+        else:
+            subprocess.run(cmd, capture_output=True, check=True)
+    plain = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for first in range(0, len(seeds), 2):  # two at a time, as a shell script with `&` and `wait` would
+        pair = [subprocess.Popen(campaign + ["--out", str(where / f"pair-{s}"), "--seed", str(s)]
+                                 + spec.campaign_arguments(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                for s in seeds[first:first + 2]]
+        assert [p.wait() for p in pair] == [0] * len(pair)
+    pairs = time.perf_counter() - t0
+    fleets = {}
+    sampler_cpu_s = 0.0
+    for n in (1, 2):
+        cpu0 = time.process_time()
+        sampler = TreeSampler(os.getpid(), interval_s=0.1, include_root=False) if sampled else None
+        t0 = time.perf_counter()
+        res = run_fleet(spec, base, FleetOptions(out_dir=where / f"fleet{n}", workers=n), log=lambda m: None)
+        wall = time.perf_counter() - t0
+        tree = None
+        if sampler is not None:
+            tree = sampler.stop()
+            sampler_cpu_s += sampler.own_cpu_s
+            # this process: the fleet's client and its LocalCluster's scheduler, less the sampler itself
+            tree.processes.append(ProcessCpu(os.getpid(), "fleet client", ["bench_fleet"],
+                                             cpu_s=time.process_time() - cpu0 - sampler.own_cpu_s, last_s=wall))
+        assert res.count("complete") == len(seeds), [m["reason"] for m in res.members]
+        fleets[n] = (wall, res, tree)
+    return plain, pairs, fleets, trees, sampler_cpu_s
 
 
 MEMBER_ROLES = ("node", "recorder", "analysis", "campaign", "replay", "other")
@@ -206,35 +223,34 @@ def _breakdown(alone: list[TreeCpu], fleets: dict[int, TreeCpu], t1: float, n_me
           f"member ({waited / cpu_alone:.2f} s per CPU second); on an idle machine that is near 0 and u is higher")
 
 
-def _paper(order: tuple[str, ...] = ("one campaign", "--workers 2")) -> None:
-    """``tunnel-sim campaign --paper`` end to end, one campaign against its angles on two workers (run in
-    ``order``: the reverse order brackets a drift of the machine's other load)."""
+def _paper(order: tuple[str, ...] = ("one campaign", "--workers 2", "--workers 1")) -> None:
+    """``tunnel-sim campaign --paper`` end to end: one campaign, and its angles on clusters of two and of one
+    worker, with the CPU each took (every process's, from /proc) and the bound it puts on two cores."""
     walls: dict[str, float] = {}
+    cpus: dict[str, float] = {}
     steps: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-fleet-paper-") as tmp:
-        extras = {"one campaign": [], "--workers 2": ["--workers", "2"]}
+        extras = {"one campaign": [], "--workers 2": ["--workers", "2"], "--workers 1": ["--workers", "1"]}
         for label in order:
-            extra = extras[label]
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--paper", "--no-replay",
-                                   "--out", str(Path(tmp) / label.replace(" ", "_"))] + extra,
-                                  capture_output=True, text=True)
-            walls[label] = time.perf_counter() - t0
-            timings = [ln.strip() for ln in proc.stdout.splitlines() if "timings:" in ln]
-            if timings:
-                steps[label] = {k: float(v) for k, v in re.findall(r"(\w+) ([0-9.]+) s", timings[0])}
-            print(f"  campaign --paper, {label:<14} {walls[label]:7.1f} s (exit {proc.returncode}) "
-                  f"{timings[0] if timings else ''}")
-    ratio = walls["--workers 2"] / walls["one campaign"]
-    print(f"campaign --paper --workers 2 / one campaign = {ratio:.2f} (target <= 0.6); "
-          f"load average {os.getloadavg()[0]:.2f}")
-    # each step against the same step of the one campaign: the flight can at best halve on two workers; a
-    # ratio below 0.5 says the machine's other load fell between the two runs (which flatters the total too)
-    one, split = steps.get("one campaign", {}), steps.get("--workers 2", {})
-    for step in ("run", "analysis"):
-        if one.get(step) and step in split:
-            print(f"  {step}: --workers 2 / one campaign = {split[step] / one[step]:.2f} "
-                  f"({split[step]:.0f} s / {one[step]:.0f} s)")
+            out = Path(tmp) / label.replace(" ", "_")
+            tree = run_sampled([sys.executable, "-m", "tunnel_sim.cli", "campaign", "--paper", "--no-replay",
+                                "--out", str(out)] + extras[label], interval_s=0.2)
+            walls[label], cpus[label] = tree.wall_s, tree.cpu_s
+            try:
+                steps[label] = json.loads((out / "summary.json").read_text())["timings_s"]
+            except (OSError, ValueError):
+                steps[label] = {}
+            shown = ", ".join(f"{k} {v:.0f} s" for k, v in steps[label].items() if k in ("run", "analysis"))
+            print(f"  campaign --paper, {label:<14} {walls[label]:7.1f} s (exit {tree.exit_code}), CPU "
+                  f"{cpus[label]:.0f} s = {cpus[label] / walls[label]:.2f} cores [{shown}]")
+    cores = os.cpu_count() or 1
+    two = walls["--workers 2"]
+    print(f"campaign --paper --workers 2 / --workers 1 = {two / walls['--workers 1']:.2f} (target <= 0.6); "
+          f"/ one campaign = {two / walls['one campaign']:.2f}; load average {os.getloadavg()[0]:.2f}")
+    print(f"  bound on {cores} cores: --workers 2 cannot take less than its CPU over the cores, "
+          f"{cpus['--workers 2'] / cores:.0f} s: >= {cpus['--workers 2'] / cores / walls['--workers 1']:.2f} of "
+          f"--workers 1 and >= {cpus['--workers 2'] / cores / walls['one campaign']:.2f} of one campaign (which "
+          f"keeps {cpus['one campaign'] / walls['one campaign']:.2f} cores busy by itself)")
 
 
 if __name__ == "__main__":
