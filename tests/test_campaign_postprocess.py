@@ -60,6 +60,8 @@ elif step == "report":
     if "--flutter-json" in args:
         Path(args[args.index("--flutter-json") + 1]).write_text(json.dumps(
             {"angles": [{"alpha_deg": 0.0, "onset_speed_mps": 44.0, "onset_speed_uncertainty_mps": 1.0}]}))
+    if "--theory-on-stdin" in args:  # the campaign hands the theory's folder over once it is written
+        (marks / f"theory-line-{rig}").write_text(sys.stdin.readline())
     fail_if_asked("report")
     out = Path(args[args.index("--out") + 1])
     out.mkdir(parents=True, exist_ok=True)
@@ -89,14 +91,54 @@ def _post_process(tmp_path: Path, rigs: tuple[str, ...], replay: bool = False) -
     return _post_process_in(out, rigs, replay)
 
 
-def _post_process_in(out: Path, rigs: tuple[str, ...], replay: bool = False) -> tuple[CampaignResult, dict]:
+def _post_process_in(out: Path, rigs: tuple[str, ...], replay: bool = False, theory=None) -> tuple[CampaignResult, dict]:
     recording = out / "recording.mcap"
     recording.write_bytes(b"")  # the fake analysis does not read it
     opts = CampaignOptions(plan=CampaignPlan(alphas_deg=(0.0,), speeds_mps=(44.0,), dwell_s=10.0), out_dir=out,
-                           rigs=rigs, theory=False, replay=replay)
+                           rigs=rigs, theory=theory is not None, replay=replay)
     result = CampaignResult(out_dir=out, recording=recording, completed=True)
-    postprocess.post_process(opts, result, recording, log=lambda message: None)
+    postprocess.post_process(opts, result, recording, log=lambda message: None, theory=theory)
     return result, json.loads((out / "summary.json").read_text())
+
+
+class _SlowTheory:
+    """The theory computed beside the nodes, finished only once the report has started (so that a campaign that
+    waited for the theory before its analysis would never finish it); or failing."""
+
+    def __init__(self, marks: Path, rig: str, fail: bool = False) -> None:
+        self.marks, self.rig, self.fail = marks, rig, fail
+
+    def result(self):
+        import time
+
+        t_end = time.monotonic() + 30.0
+        while not (self.marks / f"start-report-{self.rig}").exists():
+            if time.monotonic() > t_end:
+                raise RuntimeError("the report never started while the theory was being finished")
+            time.sleep(0.01)
+        if self.fail:
+            raise RuntimeError("the theory broke on purpose")
+        return {"flutter": [], "lco": []}
+
+
+@pytest.mark.parametrize("fail", [False, True], ids=["theory", "theory-failed"])
+def test_the_report_analyses_the_dwells_while_the_theory_is_finished(tmp_path, fake_analysis, monkeypatch, fail):
+    from tunnel_sim.outputs import theory_outputs
+
+    def write_theory_outputs(data, folder):
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "theory.json").write_text(json.dumps(data))
+
+    monkeypatch.setattr(theory_outputs, "write_theory_outputs", write_theory_outputs)
+    out = tmp_path / "out"
+    out.mkdir()
+    result, summary = _post_process_in(out, ("default",), theory=_SlowTheory(fake_analysis, "default", fail))
+    assert [(s["name"], s["status"]) for s in summary["steps"]] == [
+        ("theory", "failed" if fail else "ok"), ("calibrate:default", "ok"), ("flutter:default", "ok"),
+        ("report:default", "ok")]
+    # the report was given the theory's folder once it was written (an empty line: the report without it)
+    assert (fake_analysis / "theory-line-default").read_text() == ("\n" if fail else f"{out / 'theory'}\n")
+    assert (result.theory is None) == fail
 
 
 def _timeline(marks: Path) -> list[tuple[str, str, float, float]]:

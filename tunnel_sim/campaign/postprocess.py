@@ -120,6 +120,23 @@ def run_step(name: str, fn: Callable[[], Any], log: Callable[[str], None], *, lo
     return StepOutcome(name, "ok", time.perf_counter() - t0, "", log_name, optional), value
 
 
+class _WhenReady:
+    """A value handed from one thread to others: :meth:`get` waits until :meth:`set` (the first value counts)."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._value: Any = None
+
+    def set(self, value: Any) -> None:
+        if not self._event.is_set():
+            self._value = value
+            self._event.set()
+
+    def get(self) -> Any:
+        self._event.wait()
+        return self._value
+
+
 @dataclass
 class _RigAnalysis:
     """One rig's analysis steps (calibrate, flutter, report): their outcomes in the recorded order, and the
@@ -131,14 +148,16 @@ class _RigAnalysis:
     flutter_json: dict | None = None
 
 
-def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None, log: Callable[[str], None],
-                 slots: threading.Semaphore,
+def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: "Path | Callable[[], Path | None] | None",
+                 log: Callable[[str], None], slots: threading.Semaphore,
                  on_calibrated: Callable[[str, Path | None], None] | None = None,
-                 report_jobs: int = 1) -> _RigAnalysis:
+                 report_jobs: int = 1, started: Callable[[Any], None] | None = None) -> _RigAnalysis:
     """calibrate, then the report, which also writes the onset document (``--flutter-json``): one dwell
     analysis for both. Each process holds one of ``slots`` while it runs; the report identifies its dwells in
     ``report_jobs`` processes (``analysis report --jobs``). ``on_calibrated(rig, calibration or None)`` is
-    called between the two.
+    called between the two. ``theory_dir`` may be a function that returns the theory's folder (or None) once it
+    is written: the report then reads it on its standard input when it needs it (``--theory-on-stdin``), so
+    that it analyses the dwells while the theory is finished. ``started(proc)`` is given each process.
 
     The flutter step is ok when the report process wrote ``flutter.json`` (it does so before its figures, so
     a failed figure costs the report, not the onset); its seconds are those until the file was there.
@@ -147,9 +166,9 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
     cal = where / "calibration.json"
     analysis = python_module_command("analysis.cli")
 
-    def checked(cmd: list[str], log_path: Path, what: str):
+    def checked(cmd: list[str], log_path: Path, what: str, stdin_line: Callable[[], str] | None = None):
         with slots:
-            return run_checked(cmd, log_path, what)
+            return run_checked(cmd, log_path, what, stdin_line=stdin_line, started=started)
 
     cal_log = where / "analysis-calibrate.log"
     cal_outcome, _ = run_step(f"calibrate:{rig}", lambda: checked(analysis + ["calibrate", str(recording), "--out",
@@ -164,11 +183,21 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
     report_log = where / "analysis-report.log"
     report_cmd = analysis + ["report", str(recording), "--calibration", str(cal), "--out", str(where / "report"),
                              "--flutter-json", str(onset_path), "--jobs", str(max(1, int(report_jobs)))] + sel
-    if theory_dir is not None:
+    stdin_line: Callable[[], str] | None = None
+    if callable(theory_dir):
+        report_cmd += ["--theory-on-stdin"]
+        folder_when_ready = theory_dir
+
+        def theory_line() -> str:
+            folder = folder_when_ready()
+            return "" if folder is None else str(folder)
+
+        stdin_line = theory_line
+    elif theory_dir is not None:
         report_cmd += ["--theory", str(theory_dir)]
     started_at = time.time()
     report_outcome, _ = run_step(f"report:{rig}", lambda: checked(report_cmd, report_log,
-                                                                    f"analysis report ({rig})"),
+                                                                    f"analysis report ({rig})", stdin_line),
                                   log, log_path=report_log, missing=missing)
     flutter_json = None
     if report_outcome.status == "skipped":
@@ -186,9 +215,11 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: Path | None
     return _RigAnalysis(rig, where, [cal_outcome, flutter_outcome, report_outcome], flutter_json)
 
 
-def _analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path, theory_dir: Path | None,
+def _analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path,
+                  theory_dir: "Path | Callable[[], Path | None] | None",
                   log: Callable[[str], None], jobs: int = ANALYSIS_JOBS,
-                  on_calibrated: Callable[[str, Path | None], None] | None = None) -> list[_RigAnalysis]:
+                  on_calibrated: Callable[[str, Path | None], None] | None = None,
+                  started: Callable[[Any], None] | None = None) -> list[_RigAnalysis]:
     """Every rig's :func:`_analyse_rig`, at most ``jobs`` analysis processes at a time; in the order of ``rigs``.
 
     The slots a rig's report would leave idle (fewer rigs than ``jobs``: one rig on two cores) are its own:
@@ -197,7 +228,7 @@ def _analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path, 
     report_jobs = max(1, int(jobs) // max(1, len(rigs)))
     with ThreadPoolExecutor(max_workers=max(1, len(rigs))) as pool:
         futures = [pool.submit(_analyse_rig, rig, where, recording, theory_dir, log, slots, on_calibrated,
-                               report_jobs) for rig, where in zip(rigs, wheres)]
+                               report_jobs, started) for rig, where in zip(rigs, wheres)]
         return [f.result() for f in futures]
 
 
@@ -309,26 +340,6 @@ def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: P
 
     out = opts.out_dir
     plan = opts.plan
-    theory_data = None
-    t0 = time.perf_counter()
-    if opts.theory:
-        def theory_step() -> Any:
-            from tunnel_sim.outputs.theory_outputs import write_theory_outputs
-
-            if theory is not None:
-                log("campaign: collecting the theory (computed while the nodes ran) ...")
-                data = theory.result()
-            else:
-                log("campaign: computing the theory for the flown angles and speeds ...")
-                data = compute_theory(opts.config, plan.alphas_deg, plan.speeds_mps, opts.theory_flutter_model,
-                                      theory_lco_model(opts))
-            write_theory_outputs(data, out / "theory")
-            return data
-
-        theory_data = _step(result, "theory", theory_step, log)
-        if theory_data is not None:
-            result.theory = out / "theory" / "theory.json"
-    result.timings_s["theory"] = time.perf_counter() - t0
     several = len(opts.rigs) > 1
     wheres = []
     for rig in opts.rigs:
@@ -337,15 +348,49 @@ def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: P
         where.mkdir(exist_ok=True)
         wheres.append(where)
     replays = _Replays(opts, recording, dict(zip(opts.rigs, wheres)), log) if opts.replay else None
-    t0 = time.perf_counter()
+    # the analysis starts now, beside the theory's last part: the reports identify the dwells meanwhile and
+    # are given the theory's folder on their standard input once it is written (None: without the theory)
+    theory_folder = _WhenReady()
+    procs: list[Any] = []
+    t_analysis = time.perf_counter()
+    pool = ThreadPoolExecutor(max_workers=1)
+    analysis_run = pool.submit(_analyse_rigs, opts.rigs, wheres, recording, theory_folder.get if opts.theory else None,
+                               log, on_calibrated=replays.start if replays is not None else None,
+                               started=procs.append)
+    theory_data = None
     try:
-        analyses = _analyse_rigs(opts.rigs, wheres, recording, out / "theory" if result.theory else None, log,
-                                 on_calibrated=replays.start if replays is not None else None)
-    except BaseException:
-        if replays is not None:  # interrupted: the replays still queued are not started
+        t0 = time.perf_counter()
+        if opts.theory:
+            def theory_step() -> Any:
+                from tunnel_sim.outputs.theory_outputs import write_theory_outputs
+
+                if theory is not None:
+                    log("campaign: collecting the theory (computed while the nodes ran) ...")
+                    data = theory.result()
+                else:
+                    log("campaign: computing the theory for the flown angles and speeds ...")
+                    data = compute_theory(opts.config, plan.alphas_deg, plan.speeds_mps, opts.theory_flutter_model,
+                                          theory_lco_model(opts))
+                write_theory_outputs(data, out / "theory")
+                return data
+
+            theory_data = _step(result, "theory", theory_step, log)
+            if theory_data is not None:
+                result.theory = out / "theory" / "theory.json"
+        result.timings_s["theory"] = time.perf_counter() - t0
+        theory_folder.set(out / "theory" if result.theory else None)
+        analyses = analysis_run.result()
+    except BaseException:  # interrupted: the analysis processes end, the replays still queued are not started
+        theory_folder.set(None)
+        for proc in list(procs):
+            if proc.poll() is None:
+                proc.kill()
+        if replays is not None:
             replays.cancel()
         raise
-    result.timings_s["analysis"] = time.perf_counter() - t0
+    finally:
+        pool.shutdown(wait=True)
+    result.timings_s["analysis"] = time.perf_counter() - t_analysis  # (from before the theory's end)
     for rig, where, analysis in zip(opts.rigs, wheres, analyses):
         result.steps.extend(analysis.outcomes)
         flutter_json = analysis.flutter_json
