@@ -240,3 +240,29 @@ def test_the_replay_runs_beside_the_analysis_once_its_rig_is_calibrated(tmp_path
     assert args_a[args_a.index("--calibration") + 1] == str(out / "rigA" / "calibration.json")
     assert "--calibration" not in args_b
     assert "replay" in summary["timings_s"] and summary["timings_s"]["replay"] >= 0.0
+
+
+class _InterruptedTheory(_SlowTheory):
+    """Ctrl-C while the campaign collects the theory, the report already running."""
+
+    def result(self):
+        super().result()
+        raise KeyboardInterrupt
+
+
+def test_ctrl_c_while_the_theory_is_collected_ends_the_running_report(tmp_path, fake_analysis, monkeypatch):
+    import time
+
+    import psutil
+
+    # the report would run for a minute (it waits for a step that never starts)
+    monkeypatch.setenv("FAKE_WAIT_report_default", "never-started")
+    out = tmp_path / "out"
+    out.mkdir()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        _post_process_in(out, ("default",), theory=_InterruptedTheory(fake_analysis, "default"))
+    assert time.monotonic() - t0 < 20.0
+    script = str(tmp_path / "fake_analysis.py")
+    assert not [p for p in psutil.process_iter(["cmdline"]) if script in (p.info["cmdline"] or [])
+                and p.status() != psutil.STATUS_ZOMBIE]

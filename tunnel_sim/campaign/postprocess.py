@@ -312,6 +312,35 @@ def theory_lco_model(opts: "CampaignOptions") -> str:
     return opts.model if opts.theory_lco_model is None else opts.theory_lco_model
 
 
+def _theory_step(opts: "CampaignOptions", result: "CampaignResult", theory: BackgroundCall | None,
+                 log: Callable[[str], None]) -> dict[str, Any] | None:
+    """The theory step (collected from ``theory``, computed while the nodes flew, or computed now), its outputs
+    in ``out/theory/``; the data set, or None when it failed or is not asked for."""
+    t0 = time.perf_counter()
+    theory_data = None
+    if opts.theory:
+        out, plan = opts.out_dir, opts.plan
+
+        def theory_step() -> Any:
+            from tunnel_sim.outputs.theory_outputs import write_theory_outputs
+
+            if theory is not None:
+                log("campaign: collecting the theory (computed while the nodes ran) ...")
+                data = theory.result()
+            else:
+                log("campaign: computing the theory for the flown angles and speeds ...")
+                data = compute_theory(opts.config, plan.alphas_deg, plan.speeds_mps, opts.theory_flutter_model,
+                                      theory_lco_model(opts))
+            write_theory_outputs(data, out / "theory")
+            return data
+
+        theory_data = _step(result, "theory", theory_step, log)
+        if theory_data is not None:
+            result.theory = out / "theory" / "theory.json"
+    result.timings_s["theory"] = time.perf_counter() - t0
+    return theory_data
+
+
 def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: Path,
                   log: Callable[[str], None], theory: BackgroundCall | None = None) -> None:
     """Theory, then per rig calibrate -> flutter -> report, then summary.json; the optional .rrd last.
@@ -339,7 +368,6 @@ def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: P
         return [{"alpha_deg": d.get("alpha_deg"), **{k: d.get(k) for k in lco_keys}} for d in doc.get("dwells", [])]
 
     out = opts.out_dir
-    plan = opts.plan
     several = len(opts.rigs) > 1
     wheres = []
     for rig in opts.rigs:
@@ -352,35 +380,25 @@ def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: P
     # are given the theory's folder on their standard input once it is written (None: without the theory)
     theory_folder = _WhenReady()
     procs: list[Any] = []
+    interrupted = threading.Event()
+
+    def started(proc: Any) -> None:  # an analysis process; one that starts after an interruption ends at once
+        procs.append(proc)
+        if interrupted.is_set():
+            proc.kill()
+
     t_analysis = time.perf_counter()
     pool = ThreadPoolExecutor(max_workers=1)
     analysis_run = pool.submit(_analyse_rigs, opts.rigs, wheres, recording, theory_folder.get if opts.theory else None,
                                log, on_calibrated=replays.start if replays is not None else None,
-                               started=procs.append)
+                               started=started)
     theory_data = None
     try:
-        t0 = time.perf_counter()
-        if opts.theory:
-            def theory_step() -> Any:
-                from tunnel_sim.outputs.theory_outputs import write_theory_outputs
-
-                if theory is not None:
-                    log("campaign: collecting the theory (computed while the nodes ran) ...")
-                    data = theory.result()
-                else:
-                    log("campaign: computing the theory for the flown angles and speeds ...")
-                    data = compute_theory(opts.config, plan.alphas_deg, plan.speeds_mps, opts.theory_flutter_model,
-                                          theory_lco_model(opts))
-                write_theory_outputs(data, out / "theory")
-                return data
-
-            theory_data = _step(result, "theory", theory_step, log)
-            if theory_data is not None:
-                result.theory = out / "theory" / "theory.json"
-        result.timings_s["theory"] = time.perf_counter() - t0
+        theory_data = _theory_step(opts, result, theory, log)
         theory_folder.set(out / "theory" if result.theory else None)
         analyses = analysis_run.result()
     except BaseException:  # interrupted: the analysis processes end, the replays still queued are not started
+        interrupted.set()
         theory_folder.set(None)
         for proc in list(procs):
             if proc.poll() is None:
