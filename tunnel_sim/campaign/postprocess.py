@@ -43,6 +43,11 @@ __all__ = [
     "write_summary",
     "theory_lco_model",
     "post_process",
+    "analyse_rig",
+    "analyse_rigs",
+    "RigAnalysis",
+    "WhenReady",
+    "AnalysisThread",
 ]
 
 ANALYSIS_JOBS = 2
@@ -120,7 +125,7 @@ def run_step(name: str, fn: Callable[[], Any], log: Callable[[str], None], *, lo
     return StepOutcome(name, "ok", time.perf_counter() - t0, "", log_name, optional), value
 
 
-class _WhenReady:
+class WhenReady:
     """A value handed from one thread to others: :meth:`get` waits until :meth:`set` (the first value counts)."""
 
     def __init__(self) -> None:
@@ -137,8 +142,55 @@ class _WhenReady:
         return self._value
 
 
+class AnalysisThread:
+    """An analysis (:func:`analyse_rigs`, :func:`analyse_rig`) on a thread of its own, started before the
+    theory is written: ``fn(*args, theory_dir=..., started=..., **kwargs)``, where ``theory_dir`` is a function
+    that waits for :meth:`give_theory` (when ``theory``; else None) and ``started`` collects its processes, so
+    that :meth:`kill` ends them (an interruption) -- also one that starts afterwards."""
+
+    def __init__(self, fn: Callable[..., Any], *args: Any, theory: bool, **kwargs: Any) -> None:
+        self._theory = WhenReady()
+        self._procs: list[Any] = []
+        self._killed = threading.Event()
+        self.t_start = time.perf_counter()
+        self.seconds = 0.0
+        self._pool = ThreadPoolExecutor(max_workers=1)
+        self._future = self._pool.submit(fn, *args, theory_dir=self._theory.get if theory else None,
+                                         started=self._started, **kwargs)
+
+    def _started(self, proc: Any) -> None:
+        self._procs.append(proc)
+        if self._killed.is_set():
+            proc.kill()
+
+    def when_done(self, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` (on some thread) once the analysis has ended, however it ended."""
+        self._future.add_done_callback(lambda _: fn())
+
+    def give_theory(self, folder: Path | None) -> None:
+        """The theory's folder, now written (None: the reports go without the theory)."""
+        self._theory.set(folder)
+
+    def result(self) -> Any:
+        """Wait for the analysis; its value (``seconds`` is then its wall time from the start)."""
+        try:
+            return self._future.result()
+        finally:
+            self.seconds = time.perf_counter() - self.t_start
+            self._pool.shutdown(wait=True)
+
+    def kill(self) -> None:
+        """End its processes now and wait for the thread (a no-op once it has finished)."""
+        self._killed.set()
+        self._theory.set(None)
+        for proc in list(self._procs):
+            if proc.poll() is None:
+                proc.kill()
+        self._pool.shutdown(wait=True)
+
+
 @dataclass
-class _RigAnalysis:
+class RigAnalysis:
     """One rig's analysis steps (calibrate, flutter, report): their outcomes in the recorded order, and the
     onset document."""
 
@@ -148,21 +200,25 @@ class _RigAnalysis:
     flutter_json: dict | None = None
 
 
-def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: "Path | Callable[[], Path | None] | None",
+def analyse_rig(rig: str, where: Path, recording: "Path | Sequence[Path]",
+                theory_dir: "Path | Callable[[], Path | None] | None",
                  log: Callable[[str], None], slots: threading.Semaphore,
                  on_calibrated: Callable[[str, Path | None], None] | None = None,
-                 report_jobs: int = 1, started: Callable[[Any], None] | None = None) -> _RigAnalysis:
+                 report_jobs: int = 1, started: Callable[[Any], None] | None = None) -> RigAnalysis:
     """calibrate, then the report, which also writes the onset document (``--flutter-json``): one dwell
     analysis for both. Each process holds one of ``slots`` while it runs; the report identifies its dwells in
     ``report_jobs`` processes (``analysis report --jobs``). ``on_calibrated(rig, calibration or None)`` is
     called between the two. ``theory_dir`` may be a function that returns the theory's folder (or None) once it
     is written: the report then reads it on its standard input when it needs it (``--theory-on-stdin``), so
     that it analyses the dwells while the theory is finished. ``started(proc)`` is given each process.
+    ``recording`` may be several recordings (the angles of a split campaign): the calibration is the first's,
+    the report is over all of them.
 
     The flutter step is ok when the report process wrote ``flutter.json`` (it does so before its figures, so
     a failed figure costs the report, not the onset); its seconds are those until the file was there.
     """
     sel = ["--rig", rig]
+    recordings = [recording] if isinstance(recording, Path) else list(recording)
     cal = where / "calibration.json"
     analysis = python_module_command("analysis.cli")
 
@@ -171,7 +227,7 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: "Path | Cal
             return run_checked(cmd, log_path, what, stdin_line=stdin_line, started=started)
 
     cal_log = where / "analysis-calibrate.log"
-    cal_outcome, _ = run_step(f"calibrate:{rig}", lambda: checked(analysis + ["calibrate", str(recording), "--out",
+    cal_outcome, _ = run_step(f"calibrate:{rig}", lambda: checked(analysis + ["calibrate", str(recordings[0]), "--out",
                                                                                  str(cal)] + sel,
                                                                       cal_log, f"analysis calibrate ({rig})"),
                                log, log_path=cal_log)
@@ -181,7 +237,7 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: "Path | Cal
     onset_path = where / "flutter.json"
     onset_path.unlink(missing_ok=True)  # only this run's onset counts
     report_log = where / "analysis-report.log"
-    report_cmd = analysis + ["report", str(recording), "--calibration", str(cal), "--out", str(where / "report"),
+    report_cmd = analysis + ["report", *map(str, recordings), "--calibration", str(cal), "--out", str(where / "report"),
                              "--flutter-json", str(onset_path), "--jobs", str(max(1, int(report_jobs)))] + sel
     stdin_line: Callable[[], str] | None = None
     if callable(theory_dir):
@@ -212,22 +268,22 @@ def _analyse_rig(rig: str, where: Path, recording: Path, theory_dir: "Path | Cal
             flutter_outcome = dataclasses.replace(report_outcome, name=f"flutter:{rig}", status="failed",
                                                   message=message)
             log(f"campaign: step flutter:{rig} FAILED: {message} (log: {report_log})")
-    return _RigAnalysis(rig, where, [cal_outcome, flutter_outcome, report_outcome], flutter_json)
+    return RigAnalysis(rig, where, [cal_outcome, flutter_outcome, report_outcome], flutter_json)
 
 
-def _analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path,
+def analyse_rigs(rigs: Sequence[str], wheres: Sequence[Path], recording: Path,
                   theory_dir: "Path | Callable[[], Path | None] | None",
                   log: Callable[[str], None], jobs: int = ANALYSIS_JOBS,
                   on_calibrated: Callable[[str, Path | None], None] | None = None,
-                  started: Callable[[Any], None] | None = None) -> list[_RigAnalysis]:
-    """Every rig's :func:`_analyse_rig`, at most ``jobs`` analysis processes at a time; in the order of ``rigs``.
+                  started: Callable[[Any], None] | None = None) -> list[RigAnalysis]:
+    """Every rig's :func:`analyse_rig`, at most ``jobs`` analysis processes at a time; in the order of ``rigs``.
 
     The slots a rig's report would leave idle (fewer rigs than ``jobs``: one rig on two cores) are its own:
     each report identifies its dwells in ``jobs // len(rigs)`` processes (at least one; the same results)."""
     slots = threading.Semaphore(max(1, int(jobs)))
     report_jobs = max(1, int(jobs) // max(1, len(rigs)))
     with ThreadPoolExecutor(max_workers=max(1, len(rigs))) as pool:
-        futures = [pool.submit(_analyse_rig, rig, where, recording, theory_dir, log, slots, on_calibrated,
+        futures = [pool.submit(analyse_rig, rig, where, recording, theory_dir, log, slots, on_calibrated,
                                report_jobs, started) for rig, where in zip(rigs, wheres)]
         return [f.result() for f in futures]
 
@@ -378,37 +434,18 @@ def post_process(opts: "CampaignOptions", result: "CampaignResult", recording: P
     replays = _Replays(opts, recording, dict(zip(opts.rigs, wheres)), log) if opts.replay else None
     # the analysis starts now, beside the theory's last part: the reports identify the dwells meanwhile and
     # are given the theory's folder on their standard input once it is written (None: without the theory)
-    theory_folder = _WhenReady()
-    procs: list[Any] = []
-    interrupted = threading.Event()
-
-    def started(proc: Any) -> None:  # an analysis process; one that starts after an interruption ends at once
-        procs.append(proc)
-        if interrupted.is_set():
-            proc.kill()
-
-    t_analysis = time.perf_counter()
-    pool = ThreadPoolExecutor(max_workers=1)
-    analysis_run = pool.submit(_analyse_rigs, opts.rigs, wheres, recording, theory_folder.get if opts.theory else None,
-                               log, on_calibrated=replays.start if replays is not None else None,
-                               started=started)
-    theory_data = None
+    analysis_run = AnalysisThread(analyse_rigs, opts.rigs, wheres, recording, theory=opts.theory, log=log,
+                                  on_calibrated=replays.start if replays is not None else None)
     try:
         theory_data = _theory_step(opts, result, theory, log)
-        theory_folder.set(out / "theory" if result.theory else None)
+        analysis_run.give_theory(out / "theory" if result.theory else None)
         analyses = analysis_run.result()
     except BaseException:  # interrupted: the analysis processes end, the replays still queued are not started
-        interrupted.set()
-        theory_folder.set(None)
-        for proc in list(procs):
-            if proc.poll() is None:
-                proc.kill()
+        analysis_run.kill()
         if replays is not None:
             replays.cancel()
         raise
-    finally:
-        pool.shutdown(wait=True)
-    result.timings_s["analysis"] = time.perf_counter() - t_analysis  # (from before the theory's end)
+    result.timings_s["analysis"] = analysis_run.seconds  # (from before the theory's end)
     for rig, where, analysis in zip(opts.rigs, wheres, analyses):
         result.steps.extend(analysis.outcomes)
         flutter_json = analysis.flutter_json

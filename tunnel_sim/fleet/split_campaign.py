@@ -5,7 +5,7 @@ Each angle is a member (:class:`~tunnel_sim.fleet.spec.FleetSpec` with ``split_a
 that one angle -- its own calibrations, then the speed sweep -- in ``OUT/angles/members/seed<N>_alpha<A>/``,
 with the campaign's seed. The theory runs on the same cluster, one task per angle (flutter for both in-plane
 conditions and the LCO map at that angle), merged into one data set. As soon as the last angle is flown,
-while the theory's last tasks may still run, the analysis starts (:class:`_MergeAnalysis`): the report
+while the theory's last tasks may still run, the analysis starts (:class:`_Merge`): the report
 identifies the dwells meanwhile and is given the theory's folder on its standard input once it is written
 (``analysis report --theory-on-stdin``; summary.json's ``analysis`` seconds count from then, so they overlap
 ``run``). In ``OUT`` as for one campaign:
@@ -25,19 +25,16 @@ from __future__ import annotations
 
 import functools
 import os
-import queue
 import shutil
-import subprocess
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
-from daq.wire import strict_json
-
 from tunnel_sim.campaign.options import CampaignError, CampaignOptions, CampaignResult, StepOutcome
-from tunnel_sim.campaign.postprocess import run_step, theory_lco_model, write_summary, compute_theory, summary_rows
+from tunnel_sim.campaign.postprocess import (AnalysisThread, WhenReady, analyse_rig, compute_theory, run_step,
+                                             summary_rows, theory_lco_model, write_summary)
 from tunnel_sim.campaign.processes import python_module_command, run_checked
 from tunnel_sim.config import SimConfig
 from tunnel_sim.config_toml import dump_toml, load_config
@@ -89,13 +86,13 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
     result = CampaignResult(out, out / "recording.mcap", completed=False)
     # the dwells of every angle identified on this machine's cores at once (the members are over by then)
     jobs = (workers or os.cpu_count() or 1) if scheduler is None else (os.cpu_count() or 1)
-    merge: _MergeAnalysis | None = None
+    jobs = max(1, min(jobs, os.cpu_count() or 1))
+    merge: _Merge | None = None
 
     def start_analysis(doc: dict[str, Any]) -> None:  # every angle flown; the theory tasks may still run
         nonlocal merge
         if all(m["status"] == "complete" for m in doc["members"]):
-            merge = _MergeAnalysis(out, _link_recordings(out, doc["members"]), max(1, min(jobs, os.cpu_count() or 1)),
-                                   log)
+            merge = _Merge(out, _link_recordings(out, doc["members"]), jobs, opts.theory, log)
 
     t0 = time.perf_counter()
     try:
@@ -110,15 +107,29 @@ def run_split_campaign(opts: CampaignOptions, workers: int | None = None, schedu
         if failed:
             raise CampaignError("; ".join(f"angle {m['alpha_deg']:g} deg: {m['reason']}" for m in failed))
         if merge is None:  # (the hook is not called when there was nothing to run)
-            merge = _MergeAnalysis(out, _link_recordings(out, fleet.members), max(1, min(jobs, os.cpu_count() or 1)),
-                                   log)
+            merge = _Merge(out, _link_recordings(out, fleet.members), jobs, opts.theory, log)
         result.recording = merge.recordings[0]
         _merge_outputs(opts, result, merge, fleet, log)
     finally:
         if merge is not None:
-            merge.kill()  # (a no-op once it has finished)
+            merge.analysis.kill()  # (a no-op once it has finished)
     result.completed = True
     return result
+
+
+class _Merge:
+    """The merged campaign's analysis (:func:`~tunnel_sim.campaign.postprocess.analyse_rig` over every angle's
+    recording, calibrated from the first), started as soon as every angle is flown, on a thread of its own
+    (:class:`~tunnel_sim.campaign.postprocess.AnalysisThread`): the report identifies the dwells while the
+    theory's last tasks run on the cluster, and is given the theory's folder once it is written."""
+
+    def __init__(self, out: Path, recordings: list[Path], jobs: int, theory: bool, log: Callable[[str], None]) -> None:
+        self.recordings = recordings
+        self.calibrated = WhenReady()  # the calibration file, or None when it failed
+        self.analysis = AnalysisThread(analyse_rig, "default", out, recordings, theory=theory, log=log,
+                                       slots=threading.Semaphore(1), report_jobs=jobs,
+                                       on_calibrated=lambda rig, cal: self.calibrated.set(cal))
+        self.analysis.when_done(lambda: self.calibrated.set(None))  # (ended before its calibration: none)
 
 
 def _link_recordings(out: Path, members: list[dict[str, Any]]) -> list[Path]:
@@ -129,84 +140,6 @@ def _link_recordings(out: Path, members: list[dict[str, Any]]) -> list[Path]:
         _link(out / "angles" / m["directory"] / "recording.mcap", link)
         recordings.append(link)
     return recordings
-
-
-class _MergeAnalysis:
-    """The merged campaign's ``analysis calibrate`` (from the first angle's recording) and ``analysis report``
-    over every angle's recording, started on a thread of their own as soon as every angle is flown: the report
-    identifies the dwells while the theory tasks finish on the cluster, and reads the theory's folder on its
-    standard input when it needs it (``--theory-on-stdin``; :meth:`give_theory`)."""
-
-    def __init__(self, out: Path, recordings: list[Path], jobs: int, log: Callable[[str], None]) -> None:
-        self.out, self.recordings, self.jobs, self.log = out, recordings, jobs, log
-        self.calibration = out / "calibration.json"
-        self.onset = out / "flutter.json"
-        self.report_log = out / "analysis-report.log"
-        self._theory: queue.Queue[Path | None] = queue.Queue(maxsize=1)
-        self._calibrated = threading.Event()
-        self._procs: list[subprocess.Popen] = []
-        self._killed = False
-        self.calibrate_outcome: StepOutcome | None = None
-        self.report_outcome: StepOutcome | None = None
-        self.t_start = time.perf_counter()
-        self.seconds = 0.0
-        self._thread = threading.Thread(target=self._run, name="split-campaign-analysis", daemon=True)
-        self._thread.start()
-
-    def _started(self, proc: subprocess.Popen) -> None:
-        self._procs.append(proc)
-        if self._killed:
-            proc.kill()
-
-    def _run(self) -> None:
-        analysis = python_module_command("analysis.cli")
-        cal_log = self.out / "analysis-calibrate.log"
-        try:
-            self.calibrate_outcome, _ = run_step("calibrate:default", lambda: run_checked(
-                analysis + ["calibrate", str(self.recordings[0]), "--out", str(self.calibration)], cal_log,
-                "analysis calibrate", started=self._started), self.log, log_path=cal_log)
-        finally:
-            self._calibrated.set()
-        missing = [] if self.calibrate_outcome.status == "ok" else ["calibrate:default"]
-        self.onset.unlink(missing_ok=True)
-        cmd = analysis + ["report", *map(str, self.recordings), "--calibration", str(self.calibration), "--out",
-                          str(self.out / "report"), "--flutter-json", str(self.onset), "--jobs", str(self.jobs),
-                          "--theory-on-stdin"]
-
-        def theory_line() -> str:
-            folder = self._theory.get()
-            return "" if folder is None else str(folder)
-
-        self.report_outcome, _ = run_step("report:default", lambda: run_checked(
-            cmd, self.report_log, "analysis report", stdin_line=theory_line, started=self._started), self.log,
-            log_path=self.report_log, missing=missing)
-        self.seconds = time.perf_counter() - self.t_start
-
-    def give_theory(self, folder: Path | None) -> None:
-        """The theory's folder for the report (None: the report is written without the theory)."""
-        self._theory.put(folder)
-
-    def wait_calibrated(self) -> StepOutcome:
-        self._calibrated.wait()
-        assert self.calibrate_outcome is not None
-        return self.calibrate_outcome
-
-    def wait_report(self) -> StepOutcome:
-        self._thread.join()
-        assert self.report_outcome is not None
-        return self.report_outcome
-
-    def kill(self) -> None:
-        """End its processes now (an interrupted or failed merge); a no-op once they have ended."""
-        self._killed = True
-        for proc in self._procs:
-            if proc.poll() is None:
-                proc.kill()
-        if self._theory.empty():
-            try:
-                self._theory.put_nowait(None)
-            except queue.Full:
-                pass
 
 
 def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | None,
@@ -229,10 +162,10 @@ def _replays(opts: CampaignOptions, recordings: list[Path], calibration: Path | 
     return outcomes
 
 
-def _merge_outputs(opts: CampaignOptions, result: CampaignResult, merge: _MergeAnalysis, fleet: Any,
+def _merge_outputs(opts: CampaignOptions, result: CampaignResult, merge: _Merge, fleet: Any,
                    log: Callable[[str], None]) -> None:
     """Theory, calibrate, report over every recording, summary.json: the steps of one campaign (the calibration
-    and the report already under way, :class:`_MergeAnalysis`)."""
+    and the report already under way, :class:`_Merge`)."""
 
     from tunnel_sim.outputs.theory_outputs import write_theory_outputs
 
@@ -257,40 +190,29 @@ def _merge_outputs(opts: CampaignOptions, result: CampaignResult, merge: _MergeA
         if theory_data is not None:
             result.theory = out / "theory" / "theory.json"
     result.timings_s["theory"] = time.perf_counter() - t0
-    merge.give_theory(out / "theory" if result.theory is not None else None)
-    cal = merge.calibration
+    merge.analysis.give_theory(out / "theory" if result.theory is not None else None)
     # the optional Rerun files, one per angle, one at a time beside the report (as the campaign does)
     with ThreadPoolExecutor(max_workers=1) as pool:
-        outcome = merge.wait_calibrated()
-        result.steps.append(outcome)
-        missing = [] if outcome.status == "ok" else ["calibrate:default"]
-        replays = pool.submit(_replays, opts, recordings, cal if not missing else None, log) if opts.replay else None
-        report = merge.wait_report()
+        cal = merge.calibrated.get()
+        replays = pool.submit(_replays, opts, recordings, cal, log) if opts.replay else None
+        analysis = merge.analysis.result()
         t_replay = time.perf_counter()
         replay_outcomes = replays.result() if replays is not None else []
         if replays is not None:
             result.timings_s["replay"] = time.perf_counter() - t_replay
-    flutter_json = None
-    try:
-        flutter_json = strict_json.load_file(merge.onset, "flutter onset document")
-        result.steps.append(StepOutcome("flutter:default", "ok", report.seconds, "", str(merge.report_log)))
-    except (OSError, ValueError):
-        result.steps.append(StepOutcome("flutter:default", "failed" if report.status != "skipped" else "skipped",
-                                        report.seconds, report.message or "no onset document",
-                                        str(merge.report_log)))
-    result.steps.append(report)
+    result.steps.extend(analysis.outcomes)  # calibrate, flutter, report
     result.steps.extend(replay_outcomes)
     # from the last angle flown (beside the theory's last tasks) to the report
-    result.timings_s["analysis"] = merge.seconds
+    result.timings_s["analysis"] = merge.analysis.seconds
     rrds = [out / f"campaign_alpha{a:g}.rrd" for a in opts.plan.alphas_deg]
     if replay_outcomes and replay_outcomes[0].status == "ok":
         result.rrd = rrds[0]
-    if outcome.status == "ok":
+    if cal is not None:
         result.calibration = cal
-    if report.status == "ok":
+    if result.step_status("report:default") == "ok":
         result.report = next(iter(sorted((out / "report").glob("*.md"))), None)
-    if flutter_json is not None:
-        result.summary = [{"rig": "default", **row} for row in summary_rows(flutter_json, theory_data)]
+    if analysis.flutter_json is not None:
+        result.summary = [{"rig": "default", **row} for row in summary_rows(analysis.flutter_json, theory_data)]
     result.notes.append(f"flown as {len(recordings)} members (one per angle) on a cluster: "
                         + ", ".join(r.name for r in recordings)
                         + ("; one Rerun file per angle: " + ", ".join(r.name for r in rrds) if opts.replay else ""))
