@@ -32,7 +32,7 @@ from tunnel_sim.fleet.manifest import verify_manifest
 from tunnel_sim.fleet.member import member_identity
 from tunnel_sim.fleet.progress import ProgressLine
 from support.terminal import Terminal
-from support.dask_cluster import fleet_processes, free_port, guards, start_external_cluster, stop_all
+from support.dask_cluster import fleet_processes, free_port, guards, process_alive, start_external_cluster, stop_all
 from support.waiting import wait_until
 
 SHORT = ["--model", "rom", "--alphas", "0", "--speeds", "44:50:2", "--dwell", "12", "--no-theory", "--no-replay"]
@@ -299,7 +299,7 @@ def test_an_external_cluster_retries_a_member_whose_worker_was_killed(local_flee
         for g in _guards(out):
             if "--seed" in g.cmdline() and g.cmdline()[g.cmdline().index("--seed") + 1] == "1":
                 if (out / "members" / "seed1" / "node-default.log").exists():
-                    killed["worker"], killed["guard"] = g.ppid(), g.pid
+                    killed["worker"], killed["guard"] = g.ppid(), g  # the Process: it knows its start time
                     os.kill(g.ppid(), signal.SIGKILL)
                     return
 
@@ -307,7 +307,7 @@ def test_an_external_cluster_retries_a_member_whose_worker_was_killed(local_flee
         res = run_fleet(_spec(), load_config(None), FleetOptions(out_dir=out, scheduler=address, model_flutter=False),
                         log=lambda m: None, progress=kill_mid_member)
         assert killed, "the member was never seen running"
-        wait_until(lambda: not psutil.pid_exists(killed["guard"]), timeout_s=10, describe="the killed member's group")
+        wait_until(lambda: not process_alive(killed["guard"]), timeout_s=10, describe="the killed member's group")
         seed1, seed2 = res.members
         assert seed1["status"] == "complete" and seed1["attempts"] == 2, seed1
         assert seed2["status"] == "complete" and seed2["attempts"] == 1, seed2

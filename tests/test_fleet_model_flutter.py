@@ -31,7 +31,7 @@ from tunnel_sim.fleet import FleetOptions, FleetSpec, members_of, parse_vary, ru
 from tunnel_sim.fleet.member import free_endpoint, run_member
 from tunnel_sim.fleet.model_flutter import ModelFlutterRun, model_flutter
 from tunnel_sim.fleet.runner import assign_model_flutter
-from support.dask_cluster import fleet_processes, guards
+from support.dask_cluster import fleet_processes, guards, process_alive
 from support.waiting import wait_until
 
 PLAN = CampaignPlan(alphas_deg=(0.0,), speeds_mps=(44.0, 46.0, 48.0, 50.0), dwell_s=12.0)
@@ -202,8 +202,8 @@ def test_the_guard_removes_its_private_folder_when_its_parent_dies(tmp_path):
         parent.kill()
         parent.wait()
         wait_until(lambda: not folder.exists(), timeout_s=10, describe="the folder removed")
-        wait_until(lambda: not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in member),
-                   timeout_s=10, describe="the guarded member ended")
+        wait_until(lambda: not any(process_alive(p) for p in member), timeout_s=10,
+                   describe="the guarded member ended")
     finally:
         parent.kill()
         time.sleep(0.1)

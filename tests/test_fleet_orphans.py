@@ -16,10 +16,9 @@ import subprocess
 import sys
 import time
 
-import psutil
 import pytest
 
-from support.dask_cluster import fleet_processes, guards, start_external_cluster, stop_all
+from support.dask_cluster import fleet_processes, guards, process_alive, start_external_cluster, stop_all
 from support.waiting import wait_until
 from tunnel_sim.fleet.heartbeat import TIMEOUT_S
 
@@ -58,7 +57,8 @@ def test_members_end_themselves_when_their_fleet_client_is_sigkilled(tmp_path):
         wait_until(lambda: not fleet_processes(out), timeout_s=TIMEOUT_S + 15.0, interval_s=0.2,
                    describe="no process of the fleet left", value=lambda: fleet_processes(out))
         gone_after_s = time.monotonic() - t_killed
-        assert not any(psutil.pid_exists(p.pid) and p.status() != psutil.STATUS_ZOMBIE for p in member_tree)
+        alive = [p for p in member_tree if process_alive(p)]
+        assert not alive, alive
         # the member ended itself: the cluster that ran it is still there, and started nothing else of the fleet
         assert all(p.poll() is None for p in cluster), "the external scheduler or worker died"
         time.sleep(2.0)

@@ -42,6 +42,15 @@ def fleet_processes(where: Path) -> list[psutil.Process]:
     return found
 
 
+def process_alive(p: psutil.Process) -> bool:
+    """``p`` still runs (not a zombie). ``is_running()`` compares the start time: with pids wrapping at 32768
+    under a full test run, a pid that was the member's may already belong to a new, unrelated process."""
+    try:
+        return p.is_running() and p.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
 def guards(out: Path) -> list[psutil.Process]:
     """The process-group guards of the members of the fleet in ``out`` (one per running member)."""
     found = []
